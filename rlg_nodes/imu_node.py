@@ -44,7 +44,7 @@ from rlg_nodes.drivers.mpu6050 import (
     WhoAmIError,
 )
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.ros_util import Param, StartupError, declare_parameters, run_node
+from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.sim_imu import (
     CALIBRATED_BIAS_STD_RAD_S,
     LANDING_Q_BIAS_RAD2_PER_S3,
@@ -166,7 +166,7 @@ class ImuNode(Node):
         self.achieved_rate_hz = 0.0
         self._last_t: float | None = None
         self._next_connect = 0.0
-        self._last_warn = 0.0
+        self._bus_warn = ThrottledLog(self.get_logger(), period_s=2.0)
 
         self.pub_raw = self.create_publisher(Imu, "imu/data_raw", qos_profile_sensor_data)
         self.pub_data = self.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
@@ -278,10 +278,7 @@ class ImuNode(Node):
     # -- the sample timer ---------------------------------------------------------------
 
     def _warn(self, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn >= 2.0:  # throttled: a failing bus must not flood the log
-            self._last_warn = now
-            self.get_logger().warning(text)
+        self._bus_warn.warning("bus", text)  # throttled: a failing bus must not flood the log
 
     def _tick(self) -> None:
         now = time.monotonic()

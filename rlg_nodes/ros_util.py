@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import gc
 import math
+import time
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -21,9 +23,45 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.context import Context
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    ShutdownException,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+
+class ThrottledLog:
+    """Warnings at most once per `period_s` (wall clock) for each key, cheap when dropped.
+
+    rclpy's own ``throttle_duration_sec`` looks up the calling source line on every call,
+    also when it drops the message: about 0.3 ms here, which a 500 Hz callback cannot afford.
+    Here a dropped warning costs a dict lookup; the next one that passes says how many were
+    dropped since.
+    """
+
+    def __init__(self, logger: Any, period_s: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._logger = logger
+        self.period_s = period_s
+        self._clock = clock
+        self._next: dict[str, float] = {}
+        self._dropped: dict[str, int] = {}
+
+    def warning(self, key: str, message: str) -> bool:
+        """Log `message` unless `key` was logged less than period_s ago; True if logged."""
+        now = self._clock()
+        if now < self._next.get(key, -math.inf):
+            self._dropped[key] = self._dropped.get(key, 0) + 1
+            return False
+        self._next[key] = now + self.period_s
+        dropped = self._dropped.pop(key, 0)
+        self._logger.warning(message if not dropped else
+                             f"{message} ({dropped} more since the last such warning)")
+        return True
 
 
 class StartupError(RuntimeError):
@@ -138,27 +176,82 @@ def declare_parameters(
     return values
 
 
+#: Every node's `executor` parameter (declared by run_node).
+EXECUTOR = Param(
+    "executor", "events", "callback dispatch: events (rclpy's EventsExecutor: no wait set "
+    "rebuilt per wake-up; at 500 Hz about half the CPU and a third of the loop latency) or "
+    "single (rclpy's SingleThreadedExecutor)", choices=("events", "single"), dynamic=False)
+
+
+def make_executor(kind: str, context: Context | None = None) -> Executor:
+    """The executor named by the `executor` parameter ("events" or "single")."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor {kind!r}: expected {EXECUTOR.allowed()}")
+
+
+def spin_guarded(node: Node, executor: Executor,
+                 until: Callable[[], bool] | None = None) -> int:
+    """Spin `executor` until shutdown (or until `until()` is true); return the callback errors.
+
+    A callback that raises is logged with its traceback (at most every 5 s per place) and the
+    node spins on: one bad message or fault must not take the gear's node down. An error
+    while the context shuts down ends the spin quietly (a callback cut short by Ctrl-C).
+    Spins with spin_once: rclpy 7.1.6's EventsExecutor.spin() does not run callbacks.
+    """
+    log = ThrottledLog(node.get_logger(), period_s=5.0)
+    errors = 0
+    while node.context.ok() and not (until is not None and until()):
+        try:
+            executor.spin_once(timeout_sec=0.1 if until is not None else 1.0)
+        except (KeyboardInterrupt, ExternalShutdownException, ShutdownException):
+            break
+        except Exception as exc:
+            if not node.context.ok():
+                break
+            errors += 1
+            where = traceback.extract_tb(exc.__traceback__)[-1]
+            log.warning(f"{type(exc).__name__} {where.filename}:{where.lineno}",
+                        f"a callback raised {type(exc).__name__}: {exc}; the node runs on\n"
+                        + "".join(traceback.format_exception(exc)).rstrip())
+    return errors
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """init, build the node, spin; on Ctrl-C / SIGTERM destroy the node and shut down.
 
     A node whose construction raises StartupError logs the reason and exits with status 2.
-    Nodes that own hardware close it in their destroy_node().
+    Nodes that own hardware close it in their destroy_node(). The node's `executor`
+    parameter picks the executor; a callback that raises does not stop it (spin_guarded).
     """
     rclpy.init(args=args)
     node: Node | None = None
+    executor: Executor | None = None
     status = 0
     try:
         node = make_node()
+        kind = declare_parameters(node, [EXECUTOR])[EXECUTOR.name]
+        executor = make_executor(kind, node.context)
+        executor.add_node(node)
+        # Also warms rclpy's logging path: its first call scans every loaded module (tens of
+        # ms), which would otherwise land in the first callback that logs, at touchdown.
+        node.get_logger().info(f"ready ({kind} executor)")
         # Everything built so far lives as long as the node: keep it out of the collector's
         # scans, which otherwise stall a 500 Hz loop for milliseconds now and then.
         gc.freeze()
-        rclpy.spin(node)
+        spin_guarded(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
         rclpy.logging.get_logger("rlg").fatal(f"cannot start: {exc}")
         status = 2
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -42,7 +42,7 @@ from rlg_nodes.drivers.dynamixel_bus import (
     result_name,
 )
 from rlg_nodes.drivers.servo_supervisor import FAULT_ACTIONS, SafetyConfig, Supervisor
-from rlg_nodes.ros_util import Param, StartupError, declare_parameters, run_node
+from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 
 JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 _N = len(JOINT_NAMES)
@@ -123,6 +123,7 @@ class ServoBridge(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("servo_bridge", **kwargs)
+        self.warn = ThrottledLog(self.get_logger())
         p = declare_parameters(self, PARAMS, self._on_change)
         self.p = p
         try:
@@ -288,13 +289,11 @@ class ServoBridge(Node):
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
                                    time.monotonic())
         if not outcome.accepted:
-            self.get_logger().warning(f"joint_commands refused: {outcome.reason}",
-                                      throttle_duration_sec=1.0)
+            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}")
         elif outcome.clamped:
             what = ", ".join(f"{n} {want:+.3f} -> {got:+.3f} rad"
                              for n, want, got in outcome.clamped)
-            self.get_logger().warning(f"joint_commands clamped to the joint limits: {what}",
-                                      throttle_duration_sec=1.0)
+            self.warn.warning("clamped", f"joint_commands clamped to the joint limits: {what}")
 
     # -- cycle ---------------------------------------------------------------------------------
 

@@ -6,7 +6,14 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
-from rlg_nodes.ros_util import Param, StartupError, declare_parameters
+from rlg_nodes.ros_util import (
+    Param,
+    StartupError,
+    ThrottledLog,
+    declare_parameters,
+    make_executor,
+    spin_guarded,
+)
 
 SPECS = [
     Param("rate_hz", 200.0, "publish rate", lo=1.0, hi=1000.0),
@@ -66,3 +73,66 @@ def test_on_change_can_refuse(context):
     assert not result.successful and result.reason == "busy"
     assert node.get_parameter("mode").value == "hold"
     node.destroy_node()
+
+
+class _Lines:
+    """Collects what a logger would print."""
+
+    def __init__(self):
+        self.lines = []
+
+    def warning(self, text):
+        self.lines.append(text)
+
+
+def test_throttled_log_once_per_period_per_key_and_counts_the_dropped():
+    now = [100.0]
+    out = _Lines()
+    log = ThrottledLog(out, period_s=1.0, clock=lambda: now[0])
+    assert log.warning("a", "first")
+    for _ in range(5):
+        now[0] += 0.1
+        assert not log.warning("a", "again")
+    assert log.warning("b", "other key")  # keys throttle independently
+    now[0] = 101.0
+    assert log.warning("a", "after the period")
+    assert not log.warning("a", "dropped")
+    assert out.lines == ["first", "other key",
+                         "after the period (5 more since the last such warning)"]
+
+
+@pytest.mark.parametrize("kind", ["events", "single"])
+def test_a_callback_that_raises_does_not_stop_the_node(context, kind):
+    node = _node(context)
+    calls = []
+
+    def flaky():
+        calls.append(len(calls))
+        if len(calls) in (2, 3):
+            raise ValueError("bad sample")
+
+    node.create_timer(0.005, flaky)
+    executor = make_executor(kind, context)
+    executor.add_node(node)
+    errors = spin_guarded(node, executor, until=lambda: len(calls) >= 10)
+    assert errors == 2 and len(calls) >= 10  # it ran on after both errors
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_spin_guarded_ends_when_the_context_shuts_down():
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    node = _node(ctx)
+    node.create_timer(0.01, lambda: rclpy.shutdown(context=ctx))
+    executor = make_executor("events", ctx)
+    executor.add_node(node)
+    assert spin_guarded(node, executor) == 0  # returned, without counting an error
+    assert not ctx.ok()
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_unknown_executor_is_refused():
+    with pytest.raises(ValueError, match="events, single"):
+        make_executor("multi")
