@@ -4,9 +4,10 @@ Subscribes ``imu/data`` (sensor_msgs/Imu; the base roll is taken from its orient
 REP 103) and ``touchdown`` (std_msgs/Bool, latched). Before touchdown it commands the descent
 posture; from touchdown on it runs rlg_sim.controllers.LevelController on the roll, turns the
 foot targets into joint targets with the inverse kinematics (clamped to the leg's reach, with
-anti-windup) and publishes ``joint_commands`` (sensor_msgs/JointState positions, rad) at
-``rate_hz``. ``level_controller/enable`` (std_srvs/SetBool) forces it on or off.
-Commands built on an IMU sample carry that sample's stamp.
+anti-windup) and publishes ``joint_commands`` (sensor_msgs/JointState positions, rad): with
+``trigger: imu`` (the default) one for each imu/data sample, carrying that sample's stamp, and
+at ``rate_hz`` from a timer while no samples arrive; with ``trigger: timer`` at ``rate_hz``.
+``level_controller/enable`` (std_srvs/SetBool) forces it on or off.
 ``level_controller/state`` (std_msgs/Float64MultiArray, labelled) carries error, integral,
 height change and foot targets for plotting; ``diagnostics`` says why it is not commanding.
 A stale or missing IMU (older than ``imu_timeout_s``) stops the commands: nothing is built on
@@ -27,7 +28,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool
 
-from rlg_nodes.ros_util import Param, StartupError, declare_parameters, run_node
+from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim.controllers import LevelController
 from rlg_sim.params import LegParams, LevelParams
@@ -57,9 +58,10 @@ PARAMS = [
     Param("engage_on_touchdown", True, "switch on when touchdown turns true"),
     Param("state_rate_hz", 200.0, "level_controller/state publish rate at most, Hz",
           lo=1.0, hi=2000.0),
-    Param("trigger", "imu", "imu: levelling commands are computed on each imu/data sample "
-          "(least latency); timer: at rate_hz. The posture before touchdown and the stale-IMU "
-          "check always run at rate_hz", choices=("imu", "timer")),
+    Param("trigger", "imu", "imu: a command (descent posture or levelling) answers each "
+          "imu/data sample, for the least latency, and the rate_hz timer only holds the "
+          "posture and watches for a stale IMU while no samples arrive; timer: commands at "
+          "rate_hz", choices=("imu", "timer")),
 ]
 
 
@@ -81,6 +83,12 @@ class LevelControllerNode(Node):
                 f"{reach:.4f} m from the hip: expected inside ({self.leg.reach_min:.4f}, "
                 f"{self.leg.reach_max:.4f}) m")
         self.lc = LevelController(self._gains(p), batch=1)
+        self.warn = ThrottledLog(self.get_logger())
+        # The first calls load the compiled kernels (about 0.3 s): do that now, not in the
+        # first command period.
+        LevelController(self._gains(p), batch=1).update(np.zeros(1), 0.0)
+        self.lc.joint_targets(np.zeros(1), p["posture.foot_x_m"], p["posture.foot_y_m"],
+                              self.leg, margin=p["reach_margin_m"])
         self.roll: float | None = None
         self.roll_time: float | None = None
         self.roll_stamp: float | None = None
@@ -126,7 +134,7 @@ class LevelControllerNode(Node):
 
     def _refuse(self, why: str) -> None:
         self.refused += 1
-        self.get_logger().warning(f"imu/data refused: {why}", throttle_duration_sec=1.0)
+        self.warn.warning("refused", f"imu/data refused: {why}")
 
     def _on_imu(self, msg: Imu) -> None:
         q = msg.orientation
@@ -144,7 +152,7 @@ class LevelControllerNode(Node):
         self.roll_stamp = stamp
         self.roll_header_stamp = msg.header.stamp
         self.roll_time = self._now()
-        if self.p["trigger"] == "imu" and self.lc.active[0]:
+        if self.p["trigger"] == "imu":
             self._step()
 
     def _on_touchdown(self, msg: Bool) -> None:
@@ -163,15 +171,13 @@ class LevelControllerNode(Node):
         return response
 
     def _tick(self) -> None:
-        if self.p["trigger"] == "imu" and self.lc.active[0]:
-            # Levelling runs on the IMU samples; the timer only watches for a stale IMU.
-            now = self._now()
-            if self.roll_time is None or now - self.roll_time > self.p["imu_timeout_s"]:
-                self.status = ("no imu/data yet" if self.roll_time is None else
-                               f"imu/data stale ({now - self.roll_time:.3f} s old)")
-                self.get_logger().warning(f"not commanding: {self.status}",
-                                          throttle_duration_sec=1.0)
-            return
+        if self.p["trigger"] == "imu":
+            # Commands answer the IMU samples; the timer steps in only while they are missing:
+            # it holds the descent posture, and once levelling it refuses (in _step).
+            fresh = (self.roll_time is not None
+                     and self._now() - self.roll_time <= self.p["imu_timeout_s"])
+            if fresh:
+                return
         self._step()
 
     def _step(self) -> None:
@@ -185,8 +191,7 @@ class LevelControllerNode(Node):
         if active and not fresh:
             self.status = ("no imu/data yet" if self.roll_time is None else
                            f"imu/data stale ({now - self.roll_time:.3f} s old)")
-            self.get_logger().warning(f"not commanding: {self.status}",
-                                      throttle_duration_sec=1.0)
+            self.warn.warning("stale", f"not commanding: {self.status}")
             return
         roll = self.roll if fresh else 0.0
         y_inc = self.lc.update(np.array([roll]), dt if active else 0.0)
@@ -196,11 +201,12 @@ class LevelControllerNode(Node):
                                                margin=p["reach_margin_m"])
         if clamped.any() or self.lc.clamped[0]:
             self.clamped_ticks += 1
-            self.get_logger().warning("foot targets clamped to the reach / height limit",
-                                      throttle_duration_sec=1.0)
+            self.warn.warning("clamped", "foot targets clamped to the reach / height limit")
         self.status = "levelling" if active else "holding the descent posture"
-        # Stamped with the IMU sample it is built on, so the plant can measure the latency.
-        self._cmd.header.stamp = (self.roll_header_stamp if fresh and active
+        # Stamped with the IMU sample it is built on (or, with trigger imu, answers), so the
+        # plant can measure the loop latency.
+        answers = fresh and (active or self.p["trigger"] == "imu")
+        self._cmd.header.stamp = (self.roll_header_stamp if answers
                                   else self.get_clock().now().to_msg())
         self._cmd.position = [float(v) for v in q_ref.reshape(4)]
         self.pub_cmd.publish(self._cmd)

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from rlg_nodes.ros_util import Param, StartupError, declare_parameters, run_node
+from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_sim.params import TouchdownParams
 from rlg_sim.plant import JOINT_NAMES
 from rlg_sim.touchdown import TouchdownDetector
@@ -58,11 +58,15 @@ def _thresholds(values: dict[str, Any]) -> str | None:
 class TouchdownDetectorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("touchdown_detector", **kwargs)
+        self.warn = ThrottledLog(self.get_logger())
         self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
         why = _thresholds(self.p)
         if why:
             raise StartupError(why)
         self._build()
+        # The first update loads the compiled kernel (about 0.4 s): do it now on a throwaway
+        # detector, not on the first joint_states of the landing.
+        self._make_detector(self.p).update(np.zeros((1, 2, 2)), 0.0)
         self.pub_touchdown = self.create_publisher(Bool, "touchdown", LATCHED_QOS)
         self.pub_legs = [self.create_publisher(Bool, f"touchdown/{leg}", LATCHED_QOS)
                          for leg in ("left", "right")]
@@ -71,13 +75,16 @@ class TouchdownDetectorNode(Node):
         self.create_service(Trigger, "touchdown/rearm", self._on_rearm)
         self._publish(force=True)
 
+    @staticmethod
+    def _make_detector(p: dict[str, Any]) -> TouchdownDetector:
+        return TouchdownDetector(
+            TouchdownParams(p["touchdown.effort_threshold_nm"], p["touchdown.effort_release_nm"],
+                            p["touchdown.debounce_s"]),
+            batch=1, joints=(0, 1) if p["watch_knees"] else (0,),
+            baseline_tau_s=p["baseline_tau_s"])
+
     def _build(self) -> None:
-        p = self.p
-        params = TouchdownParams(p["touchdown.effort_threshold_nm"],
-                                 p["touchdown.effort_release_nm"], p["touchdown.debounce_s"])
-        joints = (0, 1) if p["watch_knees"] else (0,)
-        self.detector = TouchdownDetector(params, batch=1, joints=joints,
-                                          baseline_tau_s=p["baseline_tau_s"])
+        self.detector = self._make_detector(self.p)
         self._last_stamp: float | None = None
         self._state: tuple[bool, bool, bool] | None = None
         self.refused = 0
@@ -90,11 +97,7 @@ class TouchdownDetectorNode(Node):
         self.p = merged
         # New thresholds apply from here on; contact memory and baseline are kept.
         old = self.detector
-        self.detector = TouchdownDetector(
-            TouchdownParams(merged["touchdown.effort_threshold_nm"],
-                            merged["touchdown.effort_release_nm"], merged["touchdown.debounce_s"]),
-            batch=1, joints=(0, 1) if merged["watch_knees"] else (0,),
-            baseline_tau_s=merged["baseline_tau_s"])
+        self.detector = self._make_detector(merged)
         if old.baseline is not None and old.joints == self.detector.joints:
             self.detector.baseline = old.baseline
             self.detector.contact = old.contact
@@ -104,7 +107,7 @@ class TouchdownDetectorNode(Node):
 
     def _refuse(self, why: str) -> None:
         self.refused += 1
-        self.get_logger().warning(f"joint_states refused: {why}", throttle_duration_sec=1.0)
+        self.warn.warning("refused", f"joint_states refused: {why}")
 
     def _on_joint_states(self, msg: JointState) -> None:
         index = {n: i for i, n in enumerate(msg.name)}
@@ -133,13 +136,14 @@ class TouchdownDetectorNode(Node):
         state = (bool(d.touchdown[0]), bool(d.contact[0, 0]), bool(d.contact[0, 1]))
         if not force and state == self._state:
             return  # latched topics: publish on change only
-        if self._state is not None and state[0] and not self._state[0]:
-            leg = ("left", "right")[int(d.first_leg[0])]
-            self.get_logger().info(f"touchdown: {leg} leg first")
+        landed = self._state is not None and state[0] and not self._state[0]
         self._state = state
         self.pub_touchdown.publish(Bool(data=state[0]))
         for pub, value in zip(self.pub_legs, state[1:], strict=True):
             pub.publish(Bool(data=value))
+        if landed:  # logged after publishing: a log call costs more than the message
+            leg = ("left", "right")[int(d.first_leg[0])]
+            self.get_logger().info(f"touchdown: {leg} leg first")
 
     def _on_rearm(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self.detector.rearm()

@@ -63,10 +63,44 @@ def test_holds_posture_then_levels_after_touchdown(graph):
     assert proc.poll() is None
 
 
+def test_each_imu_sample_is_answered_with_its_stamp(ros_env, tmp_path):
+    proc = start("rlg_nodes.level_controller", ros_env, tmp_path, "level_controller")
+    client = Client(ros_env)
+    try:
+        stamps = []
+        client.node.create_subscription(
+            JointState, "joint_commands",
+            lambda m: stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), 50)
+        imu = client.node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
+        touchdown = client.node.create_publisher(Bool, "touchdown", LATCHED_QOS)
+        assert client.spin_until(lambda: len(stamps) > 3, 20)  # the timer's posture, no IMU
+        sent = []
+        for phase in range(2):  # before and after touchdown
+            if phase:
+                touchdown.publish(Bool(data=True))
+            for _ in range(100):
+                msg = Imu()
+                msg.orientation.w = 1.0
+                t = 100.0 + 0.005 * len(sent)  # sample stamps, far from the wall clock's
+                msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round(t % 1 * 1e9)
+                imu.publish(msg)
+                sent.append(round(t, 6))
+                client.spin_for(0.005)
+        client.spin_for(0.1)
+        answered = [round(t, 6) for t in stamps if t < 1000.0]
+        # One command per sample, in order (loopback best-effort may drop one or two).
+        assert len(answered) >= 0.97 * len(sent)
+        assert answered == sorted(answered) and set(answered) <= set(sent)
+        assert proc.poll() is None
+    finally:
+        client.close()
+        assert stop(proc) == 0
+
+
 def test_stale_imu_stops_the_commands(graph):
     proc, client, commands, imu, touchdown = graph
+    _feed(client, imu, 0.0, 0.2)  # commands answer the samples
     touchdown.publish(Bool(data=True))
-    assert client.spin_until(lambda: len(commands) > 0, 20)
     _feed(client, imu, 0.0, 0.3)
     n = len(commands)
     assert n > 20
