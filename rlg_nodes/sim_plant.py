@@ -23,7 +23,9 @@ It publishes ``/clock`` (sim time): run the other nodes with ``use_sim_time:=tru
 physics advances ``steps_per_tick`` control periods (default: one IMU period) per tick of a
 wall timer, at ``real_time_factor`` times real time (0: as fast as the machine allows);
 with ``autostart: false`` it waits for ``sim/start`` (std_srvs/Trigger), so a launcher can
-start the clock once every node is up.
+start the clock once every node is up; it refuses (success false, saying what) while DDS has
+not yet matched an endpoint the graph shows on its topics, for at most
+``start_match_timeout_s``.
 ``lockstep: true`` holds the clock after each IMU sample until the command built on it has
 arrived, so a landing through the graph does not depend on latency or load (`rlg launch sim`
 uses it). ``sim/reset`` (std_srvs/Trigger) starts the
@@ -55,7 +57,7 @@ from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.drivers import mpu6050_registers as regs
 from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.ros_util import Param, StartupError, declare_parameters, run_node
+from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.sim_imu import SimulatedImu
 from rlg_sim.config import (
     SPECS,
@@ -114,6 +116,10 @@ NODE_PARAMS = [
           lo=0.01, hi=60.0),
     Param("autostart", True, "start simulating at once; false: wait for the sim/start service "
           "(launchers start the clock once every node is connected)", dynamic=False),
+    Param("start_match_timeout_s", 10.0, "sim/start refuses while a subscriber or publisher "
+          "the graph shows is not yet matched to ours (DDS discovery still running), for at "
+          "most this long after the first request; then it starts anyway, with a warning",
+          lo=0.0, hi=600.0, dynamic=False),
     Param("servo_interface", "topics", "topics: publish joint_states, take joint_commands; "
           "pty: expose the servos as emulated AX-18As on a pseudo-terminal for servo_bridge",
           choices=("topics", "pty"), dynamic=False),
@@ -136,6 +142,7 @@ NODE_PARAMS = [
 class SimPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sim_plant", **kwargs)
+        self.warn = ThrottledLog(self.get_logger())
         if self.get_parameter("use_sim_time").value:
             raise StartupError("sim_plant is the clock source: run it without use_sim_time")
         self.p = declare_parameters(self, NODE_PARAMS + _model_params())
@@ -167,13 +174,15 @@ class SimPlant(Node):
         self.pub_forces = self.create_publisher(Float64MultiArray, "sim/contact_forces", 10)
         self.pub_slip = self.create_publisher(Float64MultiArray, "sim/slip", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.sub_cmd = None
         if self.bus is None:
-            self.create_subscription(
+            self.sub_cmd = self.create_subscription(
                 JointState, "joint_commands", self._on_command,
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.create_service(Trigger, "sim/reset", self._on_reset)
         self.create_service(Trigger, "sim/start", self._on_start)
         self.running = bool(self.p["autostart"])
+        self._start_asked: float | None = None
 
         self.t = 0.0  # sim time [s]; /clock never goes back, so resets keep counting
         self._next_clock = 0.0
@@ -194,6 +203,9 @@ class SimPlant(Node):
         self._await_since = 0.0
         self.lockstep_timeouts = 0
         self.imu_published = 0
+        self._imu_before_answers = 0
+        self._steps = 0
+        self._warm_up()
         self._steps = 0
         rtf = self.p["real_time_factor"]
         self.steps_per_tick = self.p["steps_per_tick"] or max(
@@ -243,6 +255,18 @@ class SimPlant(Node):
         period = self.params.control_dt * self.steps_per_tick
         return period / rtf if rtf > 0 else 1e-5
 
+    def _warm_up(self) -> None:
+        """One control period and one IMU sample, unpublished, then the scenario afresh.
+
+        The first call of each compiled kernel loads it (about 0.1 s): paid here, at start-up,
+        rather than in the first tick of the landing.
+        """
+        self._step(publish=False)
+        force, rate = self.plant.imu_motion()
+        self.imu.step(1e-3, force[0], rate[0])
+        self.t = 0.0
+        self.reset_scenario()
+
     def reset_scenario(self) -> None:
         """The gear at its start height in the descent posture, descending; clock unchanged."""
         p = self.params
@@ -281,21 +305,52 @@ class SimPlant(Node):
             self._awaiting = None
         if sent is not None:  # built on one of our IMU samples: loop latency, wall clock
             self.latencies_s.append(time.monotonic() - sent)
+            if self.commands_matched == 0:  # the controller answers samples from here on
+                self._imu_before_answers = self.imu_published - 1
             self.commands_matched += 1
         self.commands_received += 1
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
                                    self.t)
         if not outcome.accepted:
-            self.get_logger().warning(f"joint_commands refused: {outcome.reason}",
-                                      throttle_duration_sec=1.0)
+            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}")
         elif outcome.clamped:
-            self.get_logger().warning(f"joint_commands clamped: {outcome.clamped}",
-                                      throttle_duration_sec=1.0)
+            self.warn.warning("clamped", f"joint_commands clamped: {outcome.clamped}")
+
+    def _unmatched(self) -> list[str]:
+        """Endpoints the graph shows on our topics that DDS has not matched to ours yet.
+
+        Discovery finishes at its own pace (seconds on a loaded machine); a message sent
+        before the match is lost, so a landing started then could touch down unobserved.
+        """
+        out = []
+        for pub in (self.pub_clock, self.pub_js, self.pub_imu, self.pub_imu_raw):
+            known, matched = self.count_subscribers(pub.topic_name), pub.get_subscription_count()
+            if matched < known:
+                out.append(f"{pub.topic_name}: {matched} of {known} subscribers matched")
+        if self.sub_cmd is not None:
+            known = self.count_publishers(self.sub_cmd.topic_name)
+            matched = self.sub_cmd.get_publisher_count()
+            if matched < known:
+                out.append(f"{self.sub_cmd.topic_name}: {matched} of {known} publishers matched")
+        return out
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        response.success = True
-        response.message = "already running" if self.running else "started"
+        if self.running:
+            response.success, response.message = True, "already running"
+            return response
+        now = time.monotonic()
+        self._start_asked = self._start_asked if self._start_asked is not None else now
+        unmatched = self._unmatched()
+        if unmatched and now - self._start_asked < self.p["start_match_timeout_s"]:
+            response.success = False
+            response.message = "discovery still running, ask again: " + "; ".join(unmatched)
+            return response
+        if unmatched:
+            self.get_logger().warning("starting with endpoints still unmatched after "
+                                      f"{self.p['start_match_timeout_s']:g} s: "
+                                      + "; ".join(unmatched))
         self.running = True
+        response.success, response.message = True, "started"
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
@@ -321,7 +376,7 @@ class SimPlant(Node):
             self.pub_clock.publish(Clock(clock=Time(nanoseconds=int(round(self.t * 1e9)))
                                          .to_msg()))
 
-    def _step(self) -> bool:
+    def _step(self, publish: bool = True) -> bool:
         """One control period of the plant; False when lockstep holds the clock."""
         if self._awaiting is not None:  # lockstep: hold the clock for the answer
             if time.monotonic() - self._await_since < self.p["lockstep_timeout_s"]:
@@ -348,6 +403,8 @@ class SimPlant(Node):
         self.sup.update(positions, [[] for _ in JOINT_NAMES], self.t)
         if self.bus is not None:
             self._sync_servo_bus(positions)
+        if not publish:
+            return True
         if self.t + 1e-9 >= self._next_imu:
             self._next_imu += 1.0 / self.p["imu_rate_hz"]
             self._publish_imu(stamp)
@@ -407,6 +464,11 @@ class SimPlant(Node):
         self.pub_slip.publish(Float64MultiArray(data=[float(v) for v in
                                                       s.contact.net_slip()[0]]))
 
+    def _unanswered(self) -> int:
+        if self.commands_matched == 0:
+            return 0
+        return max(self.imu_published - self._imu_before_answers - self.commands_matched, 0)
+
     def _latency_stats(self) -> list[tuple[str, str]]:
         """IMU sample published -> joint_commands built on it received, wall seconds."""
         if not self.latencies_s:
@@ -431,6 +493,9 @@ class SimPlant(Node):
             ("commands_matched", self.commands_matched),
             ("lockstep_timeouts", self.lockstep_timeouts),
             ("imu_published", self.imu_published),
+            # samples since the controller began answering them that no command came back
+            # for (the newest may still be in flight): missed control periods
+            ("imu_unanswered", self._unanswered()),
             *self._latency_stats(),
             ("watchdog_holding", self.sup.watchdog_tripped))]
         msg = DiagnosticArray(status=[st])

@@ -51,7 +51,10 @@ def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path):
         assert ready
         from std_srvs.srv import Trigger
 
-        assert client.call(Trigger, "sim/start", Trigger.Request()).success
+        deadline = time.monotonic() + 30.0  # sim/start refuses until discovery has matched
+        while not (answer := client.call(Trigger, "sim/start", Trigger.Request())).success:
+            assert time.monotonic() < deadline, answer.message
+            time.sleep(0.1)
         # The landing happens at 1.66 s of sim time (6.6 s of wall time at quarter speed).
         assert client.spin_until(lambda: seen["touchdown"][-1:] == [True], 60), \
             (tmp_path / "touchdown_detector.log").read_text()

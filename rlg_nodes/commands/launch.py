@@ -222,13 +222,16 @@ def wait_until_connected(node: Any, procs: dict[str, subprocess.Popen],
     """Wait until every node of the sim profile is up and connected, then start the clock.
 
     Up means: the controller publishes joint_commands, the detector subscribes joint_states
-    (as does this monitor) and publishes touchdown, and sim/start answers.
+    (as does this monitor) and publishes touchdown, and sim/start answers. sim_plant refuses
+    sim/start until DDS has matched those endpoints to its own; this asks again until it
+    accepts.
     """
     import rclpy
     from std_srvs.srv import Trigger
 
     client = node.create_client(Trigger, "sim/start")
     deadline = time.monotonic() + timeout_s
+    last = ""
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
         dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
@@ -244,9 +247,13 @@ def wait_until_connected(node: Any, procs: dict[str, subprocess.Popen],
         if ready:
             future = client.call_async(Trigger.Request())
             rclpy.spin_until_future_complete(node, future, timeout_sec=5.0)
-            if future.result() is not None and future.result().success:
+            answer = future.result()
+            if answer is not None and answer.success:
                 return
-    raise GraphNotReadyError(f"the sim profile's nodes did not connect within {timeout_s:g} s")
+            last = answer.message if answer is not None else "sim/start did not answer"
+            time.sleep(0.05)
+    raise GraphNotReadyError(f"the sim profile's nodes did not connect within {timeout_s:g} s"
+                             + (f": {last}" if last else ""))
 
 
 def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
