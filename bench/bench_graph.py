@@ -14,6 +14,7 @@ Target: 500 Hz with p99 under 3 ms and no missed periods over 60 s.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -25,7 +26,11 @@ import yaml
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rlg_nodes.commands.launch import start_nodes, stop_nodes  # noqa: E402
+from rlg_nodes.commands.launch import (  # noqa: E402
+    start_nodes,
+    stop_nodes,
+    wait_until_connected,
+)
 
 CONFIG = REPO / "config" / "prototype.yaml"
 TICK = os.sysconf("SC_CLK_TCK")
@@ -39,6 +44,8 @@ def cpu_seconds(pid: int) -> float:
 def run(rate: float, seconds: float, workdir: Path, clock_rate: float) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
 
     params = workdir / f"rate{int(rate)}.yaml"
     params.write_text(yaml.safe_dump({
@@ -48,47 +55,55 @@ def run(rate: float, seconds: float, workdir: Path, clock_rate: float) -> dict:
         "level_controller": {"ros__parameters": {"rate_hz": rate}},
     }))
     procs = start_nodes("sim", CONFIG, workdir / f"logs{int(rate)}",
-                        extra={"sim_plant": ["--params-file", str(params)],
+                        extra={"sim_plant": ["--params-file", str(params), "-p",
+                                             "autostart:=false"],
                                "level_controller": ["--params-file", str(params)]})
     rclpy.init()
     node = rclpy.create_node("bench_graph")
-    diag: dict[str, dict[str, str]] = {}
-
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
-            diag[st.name] = {kv.key: kv.value for kv in st.values}
+            if st.name == "sim_plant":  # its counters, and when they arrived
+                plant.append((time.monotonic(), {kv.key: kv.value for kv in st.values}))
 
+    def on_roll(msg: Float64) -> None:
+        roll["last"] = msg.data
+        roll["max_abs"] = max(roll["max_abs"], abs(msg.data))
+
+    plant: list[tuple[float, dict[str, str]]] = []
+    roll = {"last": math.nan, "max_abs": 0.0}
     node.create_subscription(DiagnosticArray, "diagnostics", on_diag, 50)
-    # Warm-up: every node up and the plant past its landing.
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 8.0:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    start_diag = {k: dict(v) for k, v in diag.items()}
-    cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-    w0 = time.monotonic()
-    while time.monotonic() - w0 < seconds:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    wall = time.monotonic() - w0
-    cpu = {n: (cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in procs.items()}
-    end_diag = {k: dict(v) for k, v in diag.items()}
-    node.destroy_node()
-    rclpy.try_shutdown()
-    stop_nodes(procs)
-    sp0, sp1 = start_diag.get("sim_plant", {}), end_diag.get("sim_plant", {})
-    sim_dt = float(sp1["sim_time_s"]) - float(sp0["sim_time_s"])
-    received = int(sp1["commands_received"]) - int(sp0["commands_received"])
-    samples = int(sp1["imu_published"]) - int(sp0["imu_published"])
-    matched = int(sp1["commands_matched"]) - int(sp0["commands_matched"])
+    node.create_subscription(Float64, "sim/roll", on_roll, 10)
+    # wait_until_connected counts this process among joint_states' subscribers
+    node.create_subscription(JointState, "joint_states", lambda msg: None, 10)
+    # As `rlg launch sim`: the clock starts once every node is connected, so the landing
+    # never begins before the detector and the controller are up. The measurement covers
+    # the run from there: descent, touchdown, levelling and holding.
+    try:
+        wait_until_connected(node, procs, timeout_s=60.0)
+        cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+        w0 = time.monotonic()
+        while time.monotonic() - w0 < seconds:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        wall = time.monotonic() - w0
+        cpu = {n: (cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in procs.items()}
+    finally:  # never leave nodes behind to disturb the next run
+        node.destroy_node()
+        rclpy.try_shutdown()
+        stop_nodes(procs)
+    (t_first, first), (t_last, last) = plant[0], plant[-1]
+    # Counters are zero until the clock starts; each diagnostics message is self-consistent.
     return {
         "rate_hz": rate,
-        "commands_per_sim_s": received / sim_dt,
-        "rtf": sim_dt / wall,
-        "lat_median_ms": 1e3 * float(sp1.get("loop_latency_median_s", "nan")),
-        "lat_p99_ms": 1e3 * float(sp1.get("loop_latency_p99_s", "nan")),
-        "lat_max_ms": 1e3 * float(sp1.get("loop_latency_max_s", "nan")),
-        # IMU samples (control periods) for which no command came back
-        # (commands in flight across the window's edges can make the difference -1 or -2)
-        "missed": max(samples - matched, 0),
+        "sim_s": float(last["sim_time_s"]),
+        "commands_per_sim_s": int(last["commands_received"]) / float(last["sim_time_s"]),
+        "rtf": (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (t_last - t_first),
+        "lat_median_ms": 1e3 * float(last.get("loop_latency_median_s", "nan")),
+        "lat_p99_ms": 1e3 * float(last.get("loop_latency_p99_s", "nan")),
+        "lat_max_ms": 1e3 * float(last.get("loop_latency_max_s", "nan")),
+        # IMU samples (control periods) no command came back for (one may be in flight)
+        "missed": max(int(last["imu_unanswered"]) - 1, 0),
+        "final_roll_deg": math.degrees(roll["last"]),
+        "max_roll_deg": math.degrees(roll["max_abs"]),
         "cpu": cpu,
     }
 
@@ -103,17 +118,19 @@ def main() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", "77")
     work = Path(tempfile.mkdtemp(prefix="rlg-bench-graph-"))
-    print(f"{args.seconds:g} s per rate after 8 s of warm-up, /clock at {args.clock_rate:g} Hz; "
-          "latencies on the wall clock (IMU sample published -> joint_commands built on it "
-          "received by sim_plant); missed: IMU samples no command came back for")
+    print(f"{args.seconds:g} s per rate from the start of the landing, /clock at "
+          f"{args.clock_rate:g} Hz; latencies on the wall clock (IMU sample published -> "
+          "joint_commands built on it received by sim_plant); missed: IMU samples no command "
+          "came back for once the controller levels; roll: true base roll, final and max")
     print(f"{'rate':>6} {'cmd/sim s':>10} {'RTF':>6} {'median':>8} {'p99':>8} {'max':>8} "
-          f"{'missed':>7}  CPU (fraction of one core)")
+          f"{'missed':>7} {'roll':>6} {'max':>6}  CPU (fraction of one core)")
     for rate in args.rates:
         r = run(rate, args.seconds, work, args.clock_rate)
         cpu = ", ".join(f"{n} {c:.2f}" for n, c in r["cpu"].items())
         print(f"{r['rate_hz']:6g} {r['commands_per_sim_s']:10.1f} {r['rtf']:6.3f} "
               f"{r['lat_median_ms']:6.2f}ms {r['lat_p99_ms']:6.2f}ms {r['lat_max_ms']:6.2f}ms "
-              f"{r['missed']:7d}  {cpu}")
+              f"{r['missed']:7d} {r['final_roll_deg']:6.2f} {r['max_roll_deg']:6.2f}  {cpu}",
+              flush=True)
 
 
 if __name__ == "__main__":
