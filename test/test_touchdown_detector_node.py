@@ -90,3 +90,30 @@ def test_missing_joints_and_backward_stamps_are_refused(graph):
     client.spin_for(0.3)
     assert True not in states
     assert proc.poll() is None
+
+
+@pytest.mark.parametrize("executor", ["single", "bogus"])
+def test_executor_parameter(ros_env, tmp_path, executor):
+    """Every node takes `executor`: single runs it on rclpy's SingleThreadedExecutor, an
+    unknown one stops start-up naming the parameter and the choices."""
+    proc = start("rlg_nodes.touchdown_detector", ros_env, tmp_path, "touchdown_detector",
+                 overrides={"executor": executor})
+    if executor == "bogus":
+        assert proc.wait(30) == 2
+        log = (tmp_path / "touchdown_detector.log").read_text()
+        assert "executor = 'bogus'" in log and "one of events, single" in log
+        return
+    client = Client(ros_env)
+    try:
+        seen = []
+        client.node.create_subscription(Bool, "touchdown", lambda m: seen.append(m.data),
+                                        LATCHED_QOS)
+        pub = _publisher(client)
+        assert client.spin_until(lambda: seen == [False], 20)
+        t = _feed(client, pub, 0.0, 0.2, [0.0] * 4)
+        _feed(client, pub, t, 0.1, [-0.6, 0.0, 0.0, 0.0])  # the left hip takes load
+        assert client.spin_until(lambda: seen[-1:] == [True], 5)
+        assert "ready (single executor)" in (tmp_path / "touchdown_detector.log").read_text()
+    finally:
+        client.close()
+        assert stop(proc) == 0
