@@ -9,7 +9,8 @@ anti-windup) and publishes ``joint_commands`` (sensor_msgs/JointState positions,
 at ``rate_hz`` from a timer while no samples arrive; with ``trigger: timer`` at ``rate_hz``.
 ``level_controller/enable`` (std_srvs/SetBool) forces it on or off.
 ``level_controller/state`` (std_msgs/Float64MultiArray, labelled) carries error, integral,
-height change and foot targets for plotting; ``diagnostics`` says why it is not commanding.
+height change, foot targets, active and clamped (output pinned or a foot target pulled inside
+the reach) for plotting; ``diagnostics`` says why it is not commanding.
 A stale or missing IMU (older than ``imu_timeout_s``) stops the commands: nothing is built on
 old data. Gains and rate can be changed while running; bad values are refused.
 """
@@ -35,7 +36,7 @@ from rlg_sim.params import LegParams, LevelParams
 from rlg_sim.plant import JOINT_NAMES
 
 STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m",
-                "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active")
+                "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active", "clamped")
 
 PARAMS = [
     Param("level_controller.kp_m_per_rad", 0.1432394, "proportional gain, m/rad",
@@ -216,7 +217,8 @@ class LevelControllerNode(Node):
             fx, fy = self.lc.foot_targets(y_inc, p["posture.foot_x_m"], p["posture.foot_y_m"])
             self._state_msg.data = [float(self.lc.error[0]), float(self.lc.integral[0]),
                                     float(y_inc[0]), float(fx[0, 0]), float(fy[0, 0]),
-                                    float(fx[0, 1]), float(fy[0, 1]), float(active)]
+                                    float(fx[0, 1]), float(fy[0, 1]), float(active),
+                                    float(bool(clamped.any() or self.lc.clamped[0]))]
             self.pub_state.publish(self._state_msg)
 
     def _publish_diagnostics(self) -> None:

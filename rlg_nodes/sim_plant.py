@@ -14,7 +14,8 @@ bad commands, clamping to the joint limits, hold position when commands stop).
 Only a simulator knows, so on its own topics: ``sim/roll`` (std_msgs/Float64, true roll rad),
 ``sim/base_pose`` (geometry_msgs/PoseStamped in ``world``: REP 103, x forward, y left, z up),
 ``sim/contact_forces`` (std_msgs/Float64MultiArray: normal and friction force of the left and
-right foot, N) and ``sim/slip`` (net slip of each foot, m).
+right foot, N) and ``sim/slip`` (net slip of the left and right foot, then the distance
+each has slid in all, m).
 With ``servo_interface: pty`` the simulated servos are instead exposed as emulated AX-18As
 (rlg_nodes.emulators.ax18) on a pseudo-terminal at ``servo_link_path``, driven by the plant's
 joint positions, rates and torques, and the real servo_bridge runs against them unchanged
@@ -461,8 +462,9 @@ class SimPlant(Node):
         self.pub_forces.publish(Float64MultiArray(data=[
             float(s.normal[0, 0]), float(s.friction[0, 0]),
             float(s.normal[0, 1]), float(s.friction[0, 1])]))
-        self.pub_slip.publish(Float64MultiArray(data=[float(v) for v in
-                                                      s.contact.net_slip()[0]]))
+        self.pub_slip.publish(Float64MultiArray(data=[
+            *(float(v) for v in s.contact.net_slip()[0]),
+            *(float(v) for v in s.contact.slip_path[0])]))
 
     def _unanswered(self) -> int:
         if self.commands_matched == 0:

@@ -11,6 +11,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 
 from rlg_nodes.commands.launch import run_sim_graph, start_nodes, stop_nodes, summarize
+from rlg_nodes.commands.sim import _print_summary
 from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params
@@ -26,7 +27,7 @@ def domain(ros_env, monkeypatch):
     return ros_env
 
 
-def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path):
+def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys):
     duration = 4.0
     series, wall, codes = run_sim_graph(CONFIG, duration, 0.5, tmp_path, env=domain)
     assert codes == {"sim_plant": 0, "touchdown_detector": 0, "level_controller": 0}
@@ -34,6 +35,18 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path):
     ref = run_landing(P, roll_sensor=ImuRollSensor(**imu_options_from_config(None)),
                       duration_s=duration)
     head = ref.summary()
+    # The same summary as `rlg sim`, key for key, and it prints as `rlg sim` prints it.
+    assert set(head) <= set(graph)
+    assert graph["outcome"] == head["outcome"] == "levelled"
+    assert graph["level_law"] == head["level_law"]
+    assert graph["torque_saturated_s"] == head["torque_saturated_s"] == 0.0
+    assert graph["reach_saturated_s"] == pytest.approx(head["reach_saturated_s"], abs=0.02)
+    assert graph["final_height_change_m"] == pytest.approx(head["final_height_change_m"],
+                                                           abs=0.003)
+    for leg in ("left", "right"):
+        assert graph["slide_path_m"][leg] == pytest.approx(head["slide_path_m"][leg], abs=0.005)
+    _print_summary(graph)
+    assert "outcome levelled" in capsys.readouterr().out
     assert graph["first_contact"] == head["first_contact"] == "left"
     assert graph["touchdown_s"] == pytest.approx(head["touchdown_s"], abs=0.01)
     assert graph["lc_trigger_s"] - graph["touchdown_s"] < 0.05

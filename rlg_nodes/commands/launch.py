@@ -143,9 +143,21 @@ class Recorder:
             self.series["effort"].append((t, [msg.effort[index[n]] for n in JOINT_NAMES]))
 
 
+def _time_where(t: np.ndarray, flag: np.ndarray) -> float:
+    """Seconds during which `flag` held, each sample standing for the time to the next."""
+    if len(t) < 2:
+        return 0.0
+    return float(np.sum(np.diff(t)[flag[:-1]]))
+
+
 def summarize(series: dict[str, list], params: Any, duration: float, wall_s: float) -> dict:
     """The `rlg sim` summary from recorded topics (times in sim seconds)."""
-    from rlg_sim.landing import LEVEL_TOLERANCE_RAD, TOUCHDOWN_WINDOW_S
+    from rlg_sim.landing import (
+        LEVEL_TOLERANCE_RAD,
+        OUTCOMES,
+        TOUCHDOWN_WINDOW_S,
+        classify_outcome,
+    )
     from rlg_sim.plant import JOINT_NAMES, LEGS
 
     def arr(key):
@@ -178,8 +190,26 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
         k0 = min(np.searchsorted(t_q, touchdown), len(t_q) - 1)
         change = {name: num(length[-1, i] - length[k0, i]) for i, name in enumerate(LEGS)}
     slip_rows = series["slip"]
-    slip = slip_rows[-1][1] if slip_rows else [math.nan, math.nan]
+    slip = slip_rows[-1][1] if slip_rows else [math.nan] * 4
+    slide = slip[2:4] if len(slip) >= 4 else [math.nan, math.nan]
     peak = np.abs(effort).max(axis=0) if len(effort) else np.full(4, math.nan)
+    # Time at the motor limit (within one load-register step: efforts come through it) and
+    # time the level controller was pinned, from the samples' spacing.
+    tmax = params.joint_pid.max_torque
+    torque_sat = _time_where(t_q, (np.abs(effort) >= tmax * (1.0 - 1.0 / 1023)).any(axis=1)
+                             if len(effort) else np.zeros(0, bool))
+    lc_rows = series["lc_state"]
+    t_lc = np.array([r[0] for r in lc_rows])
+    lc = [r[1] for r in lc_rows]
+    pinned = np.array([len(v) > 8 and v[7] > 0.5 and v[8] > 0.5 for v in lc], dtype=bool)
+    reach_sat = _time_where(t_lc, pinned)
+    final_y = float(lc[-1][2]) if lc else math.nan
+    tipped = bool(len(roll) and np.abs(roll).max() > params.scenario.tip_over_roll)
+    metrics = {  # as run_landing's, batch 1: the same classification
+        "touchdown_s": np.array([touchdown]), "tipped_over": np.array([tipped]),
+        "slide_path_m": np.array([slide], dtype=float), "level_settle_s": np.array([settle]),
+        "torque_saturated_s": np.array([torque_sat]), "reach_saturated_s": np.array([reach_sat])}
+    outcome = OUTCOMES[int(classify_outcome(metrics, params.envelope)[0])]
     out = {
         "touchdown_s": num(touchdown),
         "first_contact": first,
@@ -187,12 +217,18 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
         "level_settle_s": num(settle),
         "final_roll_deg": num(math.degrees(roll[-1])) if len(roll) else None,
         "max_abs_roll_deg": num(math.degrees(np.abs(roll).max())) if len(roll) else None,
-        "tipped_over": bool(len(roll) and np.abs(roll).max() > params.scenario.tip_over_roll),
+        "tipped_over": tipped,
         "peak_joint_torque_nm": num(peak.max()),
         "peak_joint_torque_by_joint_nm": {n: num(peak[j]) for j, n in enumerate(JOINT_NAMES)},
         "torque_limit_nm": params.joint_pid.max_torque,
         "leg_height_change_m": change,
         "slip_m": {name: num(slip[i]) for i, name in enumerate(LEGS)},
+        "slide_path_m": {name: num(slide[i]) for i, name in enumerate(LEGS)},
+        "final_height_change_m": num(final_y),
+        "torque_saturated_s": num(torque_sat),
+        "reach_saturated_s": num(reach_sat),
+        "outcome": outcome,
+        "level_law": params.level.law,
         "sim_duration_s": num(float(t_r[-1]) if len(t_r) else 0.0, 3),
         "wall_s": round(wall_s, 4),
         "physics_steps": int(round(duration / params.physics_dt)),
