@@ -56,6 +56,14 @@ def profile(name: str) -> tuple[NodeSpec, ...]:
             from None
 
 
+def apply_discovery_range(name: str) -> None:
+    """Give this process the profile's discovery rule (see environment) before rclpy.init:
+    a launcher's own monitor node joins the graph too and must not reach past the nodes."""
+    value = environment(name).get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    if value is not None:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = value
+
+
 def environment(name: str, base: dict[str, str] | None = None) -> dict[str, str]:
     """Process environment of a profile. The sim keeps DDS on this machine unless the user
     chose a discovery range; the hardware profile leaves the user's setting alone (the gear's

@@ -5,11 +5,9 @@ import subprocess
 import sys
 
 import pytest
-from nodeproc import CONFIG
 from rosbags.highlevel import AnyReader
 
 from rlg_nodes.bags import bag_info, read_landing
-from rlg_nodes.commands.launch import run_sim_graph
 
 CONTRACT = {
     "imu/data_raw": "sensor_msgs/msg/Imu", "imu/data": "sensor_msgs/msg/Imu",
@@ -23,11 +21,24 @@ CONTRACT = {
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, ros_env_module):
-    tmp = tmp_path_factory.mktemp("graph_bag")
-    bag = tmp / "landing"
-    series, wall, codes = run_sim_graph(CONFIG, 3.0, 0.5, tmp / "logs", env=ros_env_module,
-                                        record=bag)
-    return bag, series, codes
+    """`rlg launch sim --out DIR`, the README's main command, on a 3 s landing."""
+    out = tmp_path_factory.mktemp("graph_out")
+    res = subprocess.run([sys.executable, "-m", "rlg_nodes.cli", "launch", "sim", "--out",
+                          str(out), "--duration", "3", "--real-time-factor", "0.5", "--json",
+                          "--log-dir", str(out / "logs")],
+                         capture_output=True, text=True, timeout=300, env=ros_env_module)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    return out, summary
+
+
+def test_launch_out_writes_the_bag_figures_and_summary(recorded):
+    out, summary = recorded
+    assert summary["outcome"] == "levelled" and summary["bag"] == str(out / "bag")
+    names = sorted(p.name for p in out.iterdir() if p.is_file())
+    assert names == ["fig5_inclination_legs.png", "fig6_joint_angles.png",
+                     "fig7_joint_torques.png", "summary.json"]
+    assert json.loads((out / "summary.json").read_text()) == summary
 
 
 @pytest.fixture(scope="module")
@@ -51,14 +62,16 @@ def ros_env_module(tmp_path_factory):
 
 
 def test_every_node_stopped_cleanly_and_the_bag_is_whole(recorded):
-    bag, _, codes = recorded
-    assert codes == {"sim_plant": 0, "touchdown_detector": 0, "level_controller": 0,
+    out, summary = recorded
+    bag = out / "bag"
+    assert summary["exit_codes"] == {"sim_plant": 0, "touchdown_detector": 0, "level_controller": 0,
                      "bag_recorder": 0}
     assert (bag / "metadata.yaml").is_file()
 
 
 def test_independent_reader_sees_the_contract_topics(recorded):
-    bag, series, _ = recorded
+    out, summary = recorded
+    bag = out / "bag"
     with AnyReader([bag]) as reader:
         types = {c.topic.lstrip("/") if c.topic != "/clock" else c.topic: c.msgtype
                  for c in reader.connections}
@@ -71,13 +84,13 @@ def test_independent_reader_sees_the_contract_topics(recorded):
         assert types.get(topic) == msgtype, topic
     roll_topic = next(t for t in counts if t.endswith("sim/roll"))
     # The recorder saw (at least) what the monitor saw; sim time stamps, increasing.
-    assert counts[roll_topic] >= 0.98 * len(series["roll"])
+    assert counts[roll_topic] >= 0.98 * summary["samples"]["roll"]
     assert stamps == sorted(stamps) and stamps[-1] / 1e9 == pytest.approx(3.0, abs=0.2)
     assert bag_info(bag).message_count == sum(counts.values())
 
 
 def test_project_reader_finds_the_landing(recorded):
-    bag, _, _ = recorded
+    bag = recorded[0] / "bag"
     sig = read_landing(bag)
     assert sig.first_contact_s == pytest.approx(1.66, abs=0.02)
     assert sig.touchdown_s - sig.first_contact_s < 0.05
@@ -87,7 +100,7 @@ def test_project_reader_finds_the_landing(recorded):
 
 
 def test_figures_from_the_recorded_bag(recorded, tmp_path):
-    bag, _, _ = recorded
+    bag = recorded[0] / "bag"
     res = subprocess.run([sys.executable, "-m", "rlg_nodes.cli", "plot", str(bag), "--out",
                           str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr

@@ -1,6 +1,7 @@
 """The launch profiles are defined once: `rlg launch` and launch/*.launch.py agree."""
 
 import ast
+import os
 import sys
 from pathlib import Path
 
@@ -51,3 +52,15 @@ def test_profiles_content_and_environment():
     assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in lp.environment("hardware", {})
     with pytest.raises(ValueError, match="expected one of sim, hardware"):
         lp.profile("moon")
+
+
+@pytest.mark.parametrize(("profile", "user", "expected"), [
+    ("sim", None, "LOCALHOST"), ("sim", "SUBNET", "SUBNET"), ("hardware", None, None)])
+def test_launcher_process_takes_the_profiles_discovery_range(monkeypatch, profile, user,
+                                                             expected):
+    if user is None:
+        monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    else:
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", user)
+    lp.apply_discovery_range(profile)
+    assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == expected

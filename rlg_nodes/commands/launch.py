@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -49,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim: let the clock run on while commands travel (free-running, as "
                    "on hardware) instead of holding it for each command")
     p.add_argument("--json", action="store_true", help="sim: print exactly one JSON object")
+    p.add_argument("--out", type=Path, metavar="DIR", default=None,
+                   help="sim: record the run as DIR/bag (replacing it; or the --record bag) "
+                   "and write Figures 5-7 drawn from it and summary.json into DIR")
     p.set_defaults(func=run)
 
 
@@ -308,6 +312,9 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     procs = start_nodes("sim", params_file, log_dir, env=env, record=record, extra={
         "sim_plant": ["-p", f"real_time_factor:={rtf}", "-p", "autostart:=false",
                       "-p", f"lockstep:={'true' if lockstep else 'false'}"]})
+    from rlg_nodes import launch_profiles as lp
+
+    lp.apply_discovery_range("sim")  # the monitor below is a participant too
     rclpy.init()
     node = rclpy.create_node("launch_monitor", parameter_overrides=[
         Parameter("use_sim_time", value=True)])
@@ -362,13 +369,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"rlg launch: exit codes {codes}", file=sys.stderr)
         return 0 if all(c in (0, -2) for c in codes.values()) else 1
     duration = args.duration if args.duration is not None else params.scenario.duration
+    bag = args.record
+    if args.out is not None and bag is None:
+        bag = args.out / "bag"
+        if bag.exists():  # the output directory's own bag, from an earlier run
+            shutil.rmtree(bag)
+        args.out.mkdir(parents=True, exist_ok=True)
     series, wall, codes = run_sim_graph(Path(params_file), duration, args.real_time_factor,
-                                        log_dir, record=args.record,
-                                        lockstep=not args.no_lockstep)
+                                        log_dir, record=bag, lockstep=not args.no_lockstep)
     summary = summarize(series, params, duration, wall)
     summary["exit_codes"] = codes
-    if args.record is not None:
-        summary["bag"] = str(args.record)
+    if bag is not None:
+        summary["bag"] = str(bag)
+    if args.out is not None:
+        summary["files"] = [str(f) for f in _write_outputs(bag, args.out, params, summary)]
     if args.json:
         print(json.dumps(summary))
     else:
@@ -376,4 +390,19 @@ def run(args: argparse.Namespace) -> int:
 
         _print_summary(summary)
         print(f"node exit codes: {codes}")
+        for f in summary.get("files", []):
+            print(f"wrote {f}")
     return 0 if summary["samples"]["roll"] > 0 else 1
+
+
+def _write_outputs(bag: Path, out: Path, params: Any, summary: dict) -> list[Path]:
+    """Figures 5-7 from the recorded bag (`rlg plot`'s reading and drawing) and summary.json."""
+    from rlg_nodes.bags import read_landing, to_trace
+    from rlg_sim.figures import write_figures
+
+    trace = to_trace(read_landing(bag, leg=params.leg), "node graph", align=False)
+    files = write_figures([trace], out)
+    path = out / "summary.json"
+    path.write_text(json.dumps({**summary, "files": [str(f) for f in [*files, path]]},
+                               indent=2) + "\n")
+    return [*files, path]
