@@ -2,12 +2,15 @@
 
 import ast
 import os
+import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from rlg_nodes import launch_profiles as lp
+from rlg_sim.config import default_config_path
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -64,3 +67,15 @@ def test_launcher_process_takes_the_profiles_discovery_range(monkeypatch, profil
         monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", user)
     lp.apply_discovery_range(profile)
     assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == expected
+
+
+def test_hardware_launch_without_the_servos_says_which_node_stopped_and_why(ros_env, tmp_path):
+    config = yaml.safe_load(Path(default_config_path()).read_text())
+    config["servo_bridge"]["ros__parameters"]["port"] = str(tmp_path / "no-such-port")
+    path = tmp_path / "gear.yaml"
+    path.write_text(yaml.safe_dump(config))
+    res = subprocess.run([sys.executable, "-m", "rlg_nodes.cli", "launch", "hardware",
+                          "--config", str(path), "--log-dir", str(tmp_path / "logs")],
+                         env=ros_env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 1
+    assert "servo_bridge exited with 2" in res.stderr and "no-such-port" in res.stderr

@@ -367,6 +367,11 @@ def run(args: argparse.Namespace) -> int:
             pass
         codes = stop_nodes(procs)
         print(f"rlg launch: exit codes {codes}", file=sys.stderr)
+        for name, code in codes.items():
+            if code not in (0, -2):  # say why, from the node's own last words
+                lines = (log_dir / f"{name}.log").read_text(errors="replace").strip().splitlines()
+                print(f"rlg launch: {name} exited with {code}: "
+                      f"{lines[-1] if lines else '(no output)'}", file=sys.stderr)
         return 0 if all(c in (0, -2) for c in codes.values()) else 1
     duration = args.duration if args.duration is not None else params.scenario.duration
     bag = args.record
