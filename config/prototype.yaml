@@ -192,6 +192,10 @@ imu_node:
     filter_q_angle_rad2_per_s: 3.0461741978670857e-07
     filter_q_bias_rad2_per_s3: 3.0461741978670857e-08
     filter_r_measure_rad2: 0.0030461741978670856
+    # CHOICE: R above is the variance at 200 Hz; the per-sample R scales with rate_hz so the
+    # filter behaves the same at any rate (0: per sample, the classic filter: at 1 kHz the
+    # landing's roll estimate then errs 0.065 deg RMS instead of 0.016).
+    filter_r_rate_hz: 200.0
     # accelerometer trusted fully below | |a| - g | / g = 0.1, not at all above 0.2
     filter_trust_full_below: 0.1
     filter_trust_none_above: 0.2

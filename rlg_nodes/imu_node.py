@@ -103,6 +103,9 @@ PARAMS = [
           "Kalman gyro-bias process noise, rad^2/s^3", lo=1e-15, hi=1.0),
     Param("filter_r_measure_rad2", LANDING_R_MEASURE_RAD2,
           "Kalman accelerometer-angle variance, rad^2", lo=1e-12, hi=10.0),
+    Param("filter_r_rate_hz", 200.0, "sample rate filter_r_measure_rad2 applies at, Hz: the "
+          "per-sample variance scales with the actual rate so the filter behaves the same at "
+          "any rate_hz (0: per sample, the classic filter)", lo=0.0, hi=10000.0),
     Param("filter_trust_full_below", 0.1, "accelerometer fully trusted below this | |a|-g |/g",
           lo=0.0, hi=1.0),
     Param("filter_trust_none_above", 0.2, "accelerometer ignored above this | |a|-g |/g",
@@ -135,7 +138,7 @@ PARAMS = [
 ]
 
 _FILTER_KEYS = ("filter_q_angle_rad2_per_s", "filter_q_bias_rad2_per_s3", "filter_r_measure_rad2",
-                "filter_trust_full_below", "filter_trust_none_above")
+                "filter_r_rate_hz", "filter_trust_full_below", "filter_trust_none_above")
 _CHIP_KEYS = ("accel_range_g", "gyro_range_dps", "dlpf_cfg", "sample_rate_div")
 
 
@@ -267,7 +270,8 @@ class ImuNode(Node):
         self.filter = TiltEstimator(
             p["filter_q_angle_rad2_per_s"], p["filter_q_bias_rad2_per_s3"],
             p["filter_r_measure_rad2"], trust_full_below=p["filter_trust_full_below"],
-            trust_none_above=p["filter_trust_none_above"], initial_bias_std_rad_s=bias_std_rad_s)
+            trust_none_above=p["filter_trust_none_above"], initial_bias_std_rad_s=bias_std_rad_s,
+            r_rate_hz=p["filter_r_rate_hz"] or None)
 
     def _set_emulated_motion(self) -> None:
         r, pt = self.p["emulated_roll_rad"], self.p["emulated_pitch_rad"]
@@ -467,6 +471,7 @@ class ImuNode(Node):
                                   new["filter_q_bias_rad2_per_s3"], new["filter_r_measure_rad2"])
             self.filter.trust_full_below = new["filter_trust_full_below"]
             self.filter.trust_none_above = new["filter_trust_none_above"]
+            self.filter.r_rate_hz = new["filter_r_rate_hz"] or None
         if "mount_forward_axis" in update or "mount_up_axis" in update:
             self.mounting = Mounting(new["mount_forward_axis"], new["mount_up_axis"])
             if self.filter is not None:

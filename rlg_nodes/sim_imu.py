@@ -44,7 +44,8 @@ class SimulatedImu:
     mounting: sensor axes on the base (REP 103 body axes: x forward = roll axis, y left, z up).
     seed: the emulator's noise (and drawn gyro bias) seed. accel_range_g / gyro_range_dps /
     dlpf_cfg / sample_rate_div: the chip configuration written by the driver (8 g: touchdown
-    impacts clip 2 g). q_angle, q_bias, r_measure: filter noises (SI, see TiltEstimator).
+    impacts clip 2 g). q_angle, q_bias, r_measure, r_rate_hz: filter noises (SI, see
+    TiltEstimator; r_measure applies at r_rate_hz, None: per sample).
     calibration_samples: stationary gyro calibration before the first step, with the base at
     rest under ``initial_specific_force_body_mps2`` (0 skips it and leaves the raw zero-rate
     offset to the filter's bias state). emulator_options: extra Mpu6050Emulator keywords
@@ -63,6 +64,7 @@ class SimulatedImu:
         q_angle: float = CLASSIC_Q_ANGLE_RAD2_PER_S,
         q_bias: float = LANDING_Q_BIAS_RAD2_PER_S3,
         r_measure: float = LANDING_R_MEASURE_RAD2,
+        r_rate_hz: float | None = 200.0,
         gravity_mps2: float = regs.STANDARD_GRAVITY_MPS2,
         calibration_samples: int = 500,
         initial_specific_force_body_mps2: Sequence[float] = (0.0, 0.0, regs.STANDARD_GRAVITY_MPS2),
@@ -94,7 +96,7 @@ class SimulatedImu:
         # uncalibrated, the bias can be as large as the chip's zero-rate tolerance
         bias_std = CALIBRATED_BIAS_STD_RAD_S if self.calibration else math.radians(10.0)
         self.filter = TiltEstimator(q_angle, q_bias, r_measure, gravity_mps2=gravity_mps2,
-                                    initial_bias_std_rad_s=bias_std)
+                                    initial_bias_std_rad_s=bias_std, r_rate_hz=r_rate_hz)
         if self.calibration is not None:
             # start from the window's mean specific force: the mean of N samples is sqrt(N)
             # times less noisy than the first one
@@ -192,8 +194,11 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
         "filter_q_angle_rad2_per_s": "q_angle",
         "filter_q_bias_rad2_per_s3": "q_bias",
         "filter_r_measure_rad2": "r_measure",
+        "filter_r_rate_hz": "r_rate_hz",
     }
     out = {mine: section[key] for key, mine in names.items() if key in section}
+    if "r_rate_hz" in out:
+        out["r_rate_hz"] = out["r_rate_hz"] or None  # 0: per sample
     if "mount_forward_axis" in section or "mount_up_axis" in section:
         out["mounting"] = Mounting(forward=section.get("mount_forward_axis", "+x"),
                                    up=section.get("mount_up_axis", "+z"))

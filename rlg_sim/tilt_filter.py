@@ -5,6 +5,7 @@ One filterpy KalmanFilter per tilt axis, state x = [angle (rad), gyro bias (rad/
     angle_k = angle_{k-1} + dt (rate_k - bias_{k-1}),   bias_k = bias_{k-1}
     F = [[1, -dt], [0, 1]],  B = [[dt], [0]],  u = rate (rad/s),  H = [[1, 0]]
     Q = diag(q_angle dt, q_bias dt),  z = accelerometer angle,  R = r_measure / trust
+    (R = r_measure (r_rate_hz dt)^-1 / trust with r_rate_hz set)
 
 Axes are REP 103 body axes (x forward, y left, z up). The accelerometer angles are
 roll = atan2(ay, az) and pitch = atan2(-ax, sqrt(ay^2 + az^2)) (ZYX Euler angles, yaw = 0).
@@ -20,6 +21,10 @@ estimate alone), linear in between (R divided by the trust).
 
 Noise parameters are SI: q_angle in rad^2/s, q_bias in rad^2/s^3 (variances per second of
 the angle and bias random walks), r_measure in rad^2 (variance of the accelerometer angle).
+Q grows with dt but a per-sample R does not, so sampling faster would weight the
+accelerometer more (at 1 kHz the landing's roll estimate errs 4x as much as at 200 Hz). With
+``r_rate_hz`` set, r_measure is the variance at that sample rate and the per-sample R scales
+as 1/dt (a noise density): the filter's time constants then do not depend on the rate.
 """
 
 from __future__ import annotations
@@ -77,7 +82,8 @@ def quaternion_from_roll_pitch(roll: float, pitch: float) -> tuple[float, float,
 class TiltEstimator:
     """Roll and pitch Kalman filters on filterpy (see the module docstring for the model).
 
-    q_angle (rad^2/s), q_bias (rad^2/s^3), r_measure (rad^2): the filter's noise parameters.
+    q_angle (rad^2/s), q_bias (rad^2/s^3), r_measure (rad^2): the filter's noise parameters;
+    r_rate_hz: the sample rate r_measure applies at (None: every sample, the classic filter).
     gravity_mps2: the g of the trust test. trust_full_below / trust_none_above: the limits of
     e = | |a| - g | / g. initial_bias_std_rad_s: the prior uncertainty of the residual gyro bias
     (small after a stationary calibration, large without one).
@@ -93,6 +99,7 @@ class TiltEstimator:
         trust_full_below: float = 0.1,
         trust_none_above: float = 0.2,
         initial_bias_std_rad_s: float = 0.02,
+        r_rate_hz: float | None = None,
     ) -> None:
         if not 0.0 <= trust_full_below < trust_none_above:
             raise ValueError(
@@ -102,6 +109,9 @@ class TiltEstimator:
             raise ValueError(f"gravity_mps2 = {gravity_mps2!r}: expected a positive value")
         if not (math.isfinite(initial_bias_std_rad_s) and initial_bias_std_rad_s >= 0):
             raise ValueError(f"initial_bias_std_rad_s = {initial_bias_std_rad_s!r}: expected >= 0")
+        if r_rate_hz is not None and not (math.isfinite(r_rate_hz) and r_rate_hz > 0):
+            raise ValueError(f"r_rate_hz = {r_rate_hz!r}: expected a rate > 0 Hz or None")
+        self.r_rate_hz = None if r_rate_hz is None else float(r_rate_hz)
         self.set_noise(q_angle, q_bias, r_measure)
         self.gravity_mps2 = float(gravity_mps2)
         self.trust_full_below = float(trust_full_below)
@@ -187,6 +197,8 @@ class TiltEstimator:
         if trust > 0.0:
             R = self._R
             R[0, 0] = self.r_measure / trust
+            if self.r_rate_hz is not None:
+                R[0, 0] /= self.r_rate_hz * dt
             # measure relative to the prediction so a +-pi crossing does not jump
             rf.update(rf.x[0, 0] + wrap_angle(roll_z - rf.x[0, 0]), R=R)
             pf.update(pf.x[0, 0] + wrap_angle(pitch_z - pf.x[0, 0]), R=R)

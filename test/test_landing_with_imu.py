@@ -46,3 +46,19 @@ def test_imu_sees_gravity_and_the_roll_rate():
     assert np.arctan2(force[0, 1], force[0, 2]) == pytest.approx(0.2)
     assert np.hypot(force[0, 1], force[0, 2]) == pytest.approx(g)
     assert rate[0].tolist() == [0.5, 0.0, 0.0]
+
+
+def test_a_faster_imu_estimates_the_roll_at_least_as_well():
+    """With the filter's R a noise density (filter_r_rate_hz), raising the IMU rate from
+    200 Hz to 1 kHz does not degrade the roll estimate; with a per-sample R it does."""
+    options = imu_options_from_config(None)
+    assert options["r_rate_hz"] == 200.0
+
+    def rms(rate_hz, r_rate_hz):
+        sensor = ImuRollSensor(**{**options, "rate_hz": rate_hz, "r_rate_hz": r_rate_hz})
+        return run_landing(PARAMS, roll_sensor=sensor, duration_s=4.0).summary()[
+            "roll_estimate_rms_error_deg"]
+
+    base = rms(200.0, 200.0)
+    assert rms(1000.0, 200.0) <= 1.2 * base
+    assert rms(1000.0, None) > 2.0 * base

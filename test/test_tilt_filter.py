@@ -150,3 +150,31 @@ def test_bad_parameters_are_refused():
         TiltEstimator(r_measure=math.nan)
     with pytest.raises(ValueError, match="full_below"):
         TiltEstimator(trust_full_below=0.3, trust_none_above=0.2)
+    with pytest.raises(ValueError, match="r_rate_hz"):
+        TiltEstimator(r_rate_hz=0.0)
+
+
+def _time_to_follow(rate_hz, r_rate_hz, step=math.radians(5.0)):
+    """Seconds until the roll estimate covers 63 % of a step in the accelerometer angle
+    (gyro silent: the tilt is seen by the accelerometer alone)."""
+    f = TiltEstimator(r_measure=math.radians(3.0) ** 2, initial_bias_std_rad_s=1e-4,
+                      r_rate_hz=r_rate_hz)
+    dt = 1.0 / rate_hz
+    for _ in range(int(2.0 * rate_hz)):  # settle level first
+        f.update(specific_force(0.0, 0.0), (0.0, 0.0, 0.0), dt)
+    for k in range(int(20.0 * rate_hz)):
+        f.update(specific_force(step, 0.0), (0.0, 0.0, 0.0), dt)
+        if f.roll >= 0.632 * step:
+            return (k + 1) * dt
+    return math.inf
+
+
+def test_noise_density_makes_the_filter_independent_of_the_sample_rate():
+    # Per-sample R (the classic filter): sampling faster trusts the accelerometer more.
+    classic = [_time_to_follow(r, None) for r in (200.0, 1000.0)]
+    assert classic[1] < 0.6 * classic[0]
+    # R as a density (r_rate_hz): the same time constant at any rate, and the classic one at
+    # the reference rate.
+    density = [_time_to_follow(r, 200.0) for r in (100.0, 200.0, 500.0, 1000.0)]
+    assert density[1] == pytest.approx(classic[0], rel=1e-9)
+    assert max(density) - min(density) < 0.05 * density[1]
