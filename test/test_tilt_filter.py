@@ -154,8 +154,8 @@ def test_bad_parameters_are_refused():
         TiltEstimator(r_rate_hz=0.0)
 
 
-def _time_to_follow(rate_hz, r_rate_hz, step=math.radians(5.0)):
-    """Seconds until the roll estimate covers 63 % of a step in the accelerometer angle
+def _time_to_follow(rate_hz, r_rate_hz, step=0.0873):
+    """Seconds until the roll estimate covers 63 % of a step (rad) in the accelerometer angle
     (gyro silent: the tilt is seen by the accelerometer alone)."""
     f = TiltEstimator(r_measure=math.radians(3.0) ** 2, initial_bias_std_rad_s=1e-4,
                       r_rate_hz=r_rate_hz)
