@@ -37,7 +37,6 @@ sections, validated as `rlg sim` validates them.
 
 from __future__ import annotations
 
-import collections
 import math
 import sys
 import time
@@ -58,6 +57,7 @@ from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.drivers import mpu6050_registers as regs
 from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
+from rlg_nodes.latency import LatencyHistogram
 from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.sim_imu import SimulatedImu
 from rlg_sim.config import (
@@ -197,7 +197,7 @@ class SimPlant(Node):
         self.reset_scenario()
         self._wall0 = time.monotonic()
         self._imu_wall: dict[tuple[int, int], float] = {}
-        self.latencies_s: collections.deque[float] = collections.deque(maxlen=200_000)
+        self.latency = LatencyHistogram()  # loop latency, wall seconds
         self.commands_received = 0
         self.commands_matched = 0  # commands that carry the stamp of one of our IMU samples
         self._awaiting: tuple[int, int] | None = None  # lockstep: the sample being answered
@@ -305,7 +305,7 @@ class SimPlant(Node):
         if key == self._awaiting:
             self._awaiting = None
         if sent is not None:  # built on one of our IMU samples: loop latency, wall clock
-            self.latencies_s.append(time.monotonic() - sent)
+            self.latency.add(time.monotonic() - sent)
             if self.commands_matched == 0:  # the controller answers samples from here on
                 self._imu_before_answers = self.imu_published - 1
             self.commands_matched += 1
@@ -473,13 +473,13 @@ class SimPlant(Node):
 
     def _latency_stats(self) -> list[tuple[str, str]]:
         """IMU sample published -> joint_commands built on it received, wall seconds."""
-        if not self.latencies_s:
+        lat = self.latency
+        if not lat.count:
             return []
-        lat = np.array(self.latencies_s)
-        return [("loop_latency_samples", str(len(lat))),
-                ("loop_latency_median_s", f"{np.median(lat):.6f}"),
-                ("loop_latency_p99_s", f"{np.percentile(lat, 99):.6f}"),
-                ("loop_latency_max_s", f"{lat.max():.6f}")]
+        return [("loop_latency_samples", str(lat.count)),
+                ("loop_latency_median_s", f"{lat.quantile(0.5):.6f}"),
+                ("loop_latency_p99_s", f"{lat.quantile(0.99):.6f}"),
+                ("loop_latency_max_s", f"{lat.max_s:.6f}")]
 
     def _publish_diagnostics(self) -> None:
         wall = time.monotonic() - self._wall0
