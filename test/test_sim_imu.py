@@ -70,8 +70,8 @@ def test_mounting_and_calibration_are_applied():
     # the board is mounted with its y axis forward and its x axis down
     m = Mounting(forward="+y", up="-x")
     # The tilt appears without a rotation, so only the accelerometer can bring the estimate
-    # there: a 1 deg^2 measurement noise lets it do so within the 2 s below.
-    imu = SimulatedImu(seed=3, mounting=m, r_measure=math.radians(1) ** 2,
+    # there: a 1 deg^2 measurement noise at the 1 kHz steps below lets it do so within 2 s.
+    imu = SimulatedImu(seed=3, mounting=m, r_measure=math.radians(1) ** 2, r_rate_hz=1000.0,
                        emulator_options={"gyro_bias_rad_s": (0.05, -0.04, 0.03)})
     assert imu.calibration.accepted
     roll = 0.1
