@@ -33,6 +33,8 @@ from rclpy.executors import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from rlg_sim.config import EXECUTORS
+
 
 class ThrottledLog:
     """Warnings at most once per `period_s` (wall clock) for each key, cheap when dropped.
@@ -180,7 +182,7 @@ def declare_parameters(
 EXECUTOR = Param(
     "executor", "events", "callback dispatch: events (rclpy's EventsExecutor: no wait set "
     "rebuilt per wake-up; at 500 Hz about half the CPU and a third of the loop latency) or "
-    "single (rclpy's SingleThreadedExecutor)", choices=("events", "single"), dynamic=False)
+    "single (rclpy's SingleThreadedExecutor)", choices=EXECUTORS, dynamic=False)
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:

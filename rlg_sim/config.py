@@ -38,6 +38,11 @@ INF = math.inf
 TERRAIN_KINDS = ("slope", "step", "per_foot", "rough", "deck")
 #: Level-controller laws (level_controller.law), see rlg_sim.controllers.LevelController.
 LEVEL_LAWS = ("pi", "pi_rate_load")
+#: Executors a node can spin on (its `executor` parameter, rlg_nodes.ros_util.run_node).
+EXECUTORS = ("events", "single")
+#: Keys every node takes, not model parameters: allowed in the model's sections too, so that
+#: "/**" can set them for the whole gear. {key: allowed values}.
+NODE_KEYS: dict[str, tuple[Any, ...]] = {"executor": EXECUTORS, "use_sim_time": (True, False)}
 
 
 class ConfigError(ValueError):
@@ -259,6 +264,12 @@ def load_flat(path: str | Path) -> dict[tuple[str, str], Any]:
         for sec in MODEL_SECTIONS
         for key, value in sections.get(sec, {}).items()
     }
+    for sec, key in [k for k in flat if k[1] in NODE_KEYS]:
+        value, allowed = flat.pop((sec, key)), NODE_KEYS[key]
+        if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
+            raise ConfigError(f"{path}: {sec}: {key} = {value!r}: expected one of "
+                              + ", ".join(str(a).lower() if isinstance(a, bool) else a
+                                          for a in allowed))
     try:
         return validate_model_values(flat)
     except ConfigError as exc:

@@ -98,3 +98,12 @@ def test_overrides_are_validated_like_the_file():
 def test_other_nodes_sections_are_accepted(tmp_path):
     path = _write(tmp_path, lambda d: d.update({"imu_node": {"ros__parameters": {"x": 1}}}))
     assert load_params(path).leg.m1 == 0.1
+
+
+def test_keys_every_node_takes_may_go_in_the_shared_section(tmp_path):
+    path = _write(tmp_path, lambda d: d["/**"]["ros__parameters"].update(
+        executor="single", use_sim_time=False))
+    assert load_params(path) == load_params()
+    path = _write(tmp_path, lambda d: d["/**"]["ros__parameters"].update(executor="multi"))
+    with pytest.raises(ConfigError, match=r"executor = 'multi': expected one of events, single"):
+        load_params(path)
