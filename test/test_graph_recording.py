@@ -27,7 +27,9 @@ def recorded(tmp_path_factory, ros_env_module):
                           str(out), "--duration", "3", "--real-time-factor", "0.5", "--json",
                           "--log-dir", str(out / "logs")],
                          capture_output=True, text=True, timeout=300, env=ros_env_module)
-    assert res.returncode == 0, res.stderr
+    logs = "".join(f"\n--- {log.name}\n{log.read_text()[-2000:]}"
+                   for log in sorted((out / "logs").glob("*.log")))
+    assert res.returncode == 0, f"stdout: {res.stdout[-2000:]}\nstderr: {res.stderr}{logs}"
     summary = json.loads(res.stdout)
     return out, summary
 
