@@ -1,7 +1,7 @@
 """The closed loop through ROS on this machine: control rate, loop latency, real-time factor.
 
 Run: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_graph.py
-     [--seconds 60] [--rates 200 500 1000]
+     [--seconds 60] [--rates 200 500 1000] [--clock-rate HZ] [--executor events|single]
 For each rate it runs the sim profile (sim_plant, touchdown_detector, level_controller as
 processes, real time) with the IMU and the level controller at that rate, and prints: the
 commands the plant received per simulated second, the latency from an IMU sample's
@@ -41,7 +41,8 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICK
 
 
-def run(rate: float, seconds: float, workdir: Path, clock_rate: float) -> dict:
+def run(rate: float, seconds: float, workdir: Path, clock_rate: float,
+        executor: str = "events") -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
@@ -50,14 +51,17 @@ def run(rate: float, seconds: float, workdir: Path, clock_rate: float) -> dict:
     params = workdir / f"rate{int(rate)}.yaml"
     params.write_text(yaml.safe_dump({
         # joint_states at 200 Hz as the servos' own bus allows (the detector needs no more)
-        "sim_plant": {"ros__parameters": {"imu_rate_hz": rate, "joint_states_rate_hz":
-                                          min(rate, 200.0), "clock_rate_hz": clock_rate}},
-        "level_controller": {"ros__parameters": {"rate_hz": rate}},
+        "sim_plant": {"ros__parameters": {
+            "imu_rate_hz": rate, "joint_states_rate_hz": min(rate, 200.0),
+            "clock_rate_hz": clock_rate, "executor": executor}},
+        "level_controller": {"ros__parameters": {"rate_hz": rate, "executor": executor}},
+        "touchdown_detector": {"ros__parameters": {"executor": executor}},
     }))
     procs = start_nodes("sim", CONFIG, workdir / f"logs{int(rate)}",
                         extra={"sim_plant": ["--params-file", str(params), "-p",
                                              "autostart:=false"],
-                               "level_controller": ["--params-file", str(params)]})
+                               "level_controller": ["--params-file", str(params)],
+                               "touchdown_detector": ["--params-file", str(params)]})
     rclpy.init()
     node = rclpy.create_node("bench_graph")
     def on_diag(msg: DiagnosticArray) -> None:
@@ -112,6 +116,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0, 1000.0])
+    ap.add_argument("--executor", choices=("events", "single"), default="events",
+                    help="the nodes' executor parameter")
     ap.add_argument("--clock-rate", type=float, default=1000.0,
                     help="sim_plant's /clock rate, Hz (every sim-time node wakes for each)")
     args = ap.parse_args()
@@ -119,13 +125,14 @@ def main() -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", "77")
     work = Path(tempfile.mkdtemp(prefix="rlg-bench-graph-"))
     print(f"{args.seconds:g} s per rate from the start of the landing, /clock at "
-          f"{args.clock_rate:g} Hz; latencies on the wall clock (IMU sample published -> "
-          "joint_commands built on it received by sim_plant); missed: IMU samples no command "
+          f"{args.clock_rate:g} Hz, {args.executor} executor; latencies on the wall clock (IMU "
+          "sample published -> joint_commands built on it received by sim_plant); missed: IMU "
+          "samples no command "
           "came back for once the controller levels; roll: true base roll, final and max")
     print(f"{'rate':>6} {'cmd/sim s':>10} {'RTF':>6} {'median':>8} {'p99':>8} {'max':>8} "
           f"{'missed':>7} {'roll':>6} {'max':>6}  CPU (fraction of one core)")
     for rate in args.rates:
-        r = run(rate, args.seconds, work, args.clock_rate)
+        r = run(rate, args.seconds, work, args.clock_rate, args.executor)
         cpu = ", ".join(f"{n} {c:.2f}" for n, c in r["cpu"].items())
         print(f"{r['rate_hz']:6g} {r['commands_per_sim_s']:10.1f} {r['rtf']:6.3f} "
               f"{r['lat_median_ms']:6.2f}ms {r['lat_p99_ms']:6.2f}ms {r['lat_max_ms']:6.2f}ms "
