@@ -10,23 +10,30 @@ from __future__ import annotations
 
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node of a profile: its executable (= node name) and whether it runs on sim time."""
+    """One node of a profile: its executable (= node name), whether it runs on sim time, and
+    parameters the profile sets on top of the parameter file."""
 
     executable: str
     module: str
     use_sim_time: bool = False
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+    def launch_parameters(self) -> dict[str, Any]:
+        return {"use_sim_time": self.use_sim_time, **self.parameters}
 
 
 #: The simulated gear: sim_plant stands in for imu_node + servo_bridge and owns /clock.
 SIM = (
-    NodeSpec("sim_plant", "rlg_nodes.sim_plant"),
+    # The clock starts once the detector and the controller are connected (`ros2 launch`
+    # has no step to call sim/start; `rlg launch` calls it itself, with autostart off).
+    NodeSpec("sim_plant", "rlg_nodes.sim_plant", parameters={"autostart_wait_s": 30.0}),
     NodeSpec("touchdown_detector", "rlg_nodes.touchdown_detector", use_sim_time=True),
     NodeSpec("level_controller", "rlg_nodes.level_controller", use_sim_time=True),
 )
@@ -81,6 +88,8 @@ def command(spec: NodeSpec, params_file: Path, extra: list[str] | None = None) -
     args = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(params_file)]
     if spec.use_sim_time:
         args += ["-p", "use_sim_time:=true"]
+    for key, value in spec.parameters.items():
+        args += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
     return args + (extra or [])
 
 
@@ -91,7 +100,7 @@ def ros2_launch_nodes(name: str, params_file: str) -> list[dict[str, Any]]:
             "package": "rlg",
             "executable": spec.executable,
             "name": spec.executable,
-            "parameters": [params_file, {"use_sim_time": spec.use_sim_time}],
+            "parameters": [params_file, spec.launch_parameters()],
             "output": "screen",
         }
         for spec in profile(name)

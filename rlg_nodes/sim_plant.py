@@ -23,9 +23,10 @@ joint positions, rates and torques, and the real servo_bridge runs against them 
 It publishes ``/clock`` (sim time): run the other nodes with ``use_sim_time:=true``. The
 physics advances ``steps_per_tick`` control periods (default: one IMU period) per tick of a
 wall timer, at ``real_time_factor`` times real time (0: as fast as the machine allows);
-with ``autostart: false`` it waits for ``sim/start`` (std_srvs/Trigger), so a launcher can
-start the clock once every node is up; it refuses (success false, saying what) while DDS has
-not yet matched an endpoint the graph shows on its topics, for at most
+with ``autostart_wait_s`` it starts once a detector and a controller are connected (or after
+that long); with ``autostart: false`` it waits for ``sim/start`` (std_srvs/Trigger), so a
+launcher can start the clock once every node is up; it refuses (success false, saying what)
+while DDS has not yet matched an endpoint the graph shows on its topics, for at most
 ``start_match_timeout_s``.
 ``lockstep: true`` holds the clock after each IMU sample until the command built on it has
 arrived, so a landing through the graph does not depend on latency or load (`rlg launch sim`
@@ -117,6 +118,11 @@ NODE_PARAMS = [
           lo=0.01, hi=60.0),
     Param("autostart", True, "start simulating at once; false: wait for the sim/start service "
           "(launchers start the clock once every node is connected)", dynamic=False),
+    Param("autostart_wait_s", 0.0, "with autostart: wait up to this long (wall s) until a "
+          "subscriber of joint_states (the detector) and, with servo_interface topics, a "
+          "publisher of joint_commands (the controller) are in the graph and matched, so the "
+          "landing does not start unobserved (the sim launch profile sets it); 0: at once",
+          lo=0.0, hi=600.0, dynamic=False),
     Param("start_match_timeout_s", 10.0, "sim/start refuses while a subscriber or publisher "
           "the graph shows is not yet matched to ours (DDS discovery still running), for at "
           "most this long after the first request; then it starts anyway, with a warning",
@@ -182,8 +188,12 @@ class SimPlant(Node):
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.create_service(Trigger, "sim/reset", self._on_reset)
         self.create_service(Trigger, "sim/start", self._on_start)
-        self.running = bool(self.p["autostart"])
+        self.running = bool(self.p["autostart"]) and self.p["autostart_wait_s"] == 0.0
         self._start_asked: float | None = None
+        # autostart after a wait: when to give up waiting, and when to look next
+        self._autostart_by = (time.monotonic() + self.p["autostart_wait_s"]
+                              if self.p["autostart"] and not self.running else None)
+        self._next_look = 0.0
 
         self.t = 0.0  # sim time [s]; /clock never goes back, so resets keep counting
         self._next_clock = 0.0
@@ -335,6 +345,32 @@ class SimPlant(Node):
                 out.append(f"{self.sub_cmd.topic_name}: {matched} of {known} publishers matched")
         return out
 
+    def _observed(self) -> list[str]:
+        """What is still missing before a landing would be observed; empty when none."""
+        missing = []
+        if self.count_subscribers(self.pub_js.topic_name) < 1:
+            missing.append(f"no subscriber of {self.pub_js.topic_name}")
+        if self.sub_cmd is not None and self.count_publishers(self.sub_cmd.topic_name) < 1:
+            missing.append(f"no publisher of {self.sub_cmd.topic_name}")
+        return missing + self._unmatched()
+
+    def _autostart_when_observed(self) -> None:
+        now = time.monotonic()
+        if now < self._next_look:
+            return
+        self._next_look = now + 0.05  # graph queries are not free: 20 looks a second
+        missing = self._observed()
+        if missing and now < self._autostart_by:
+            return
+        if missing:
+            self.get_logger().warning(f"starting after autostart_wait_s = "
+                                      f"{self.p['autostart_wait_s']:g} s without: "
+                                      + "; ".join(missing))
+        else:
+            self.get_logger().info("detector and controller connected: starting")
+        self._autostart_by = None
+        self.running = True
+
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         if self.running:
             response.success, response.message = True, "already running"
@@ -366,6 +402,8 @@ class SimPlant(Node):
         if not self.running:
             if self.bus is not None:  # the bridge must see the real posture before the start
                 self._sync_servo_bus(list(self.plant.state.q.reshape(4)))
+            if self._autostart_by is not None:
+                self._autostart_when_observed()
             return
         stepped = False
         for _ in range(self.steps_per_tick):

@@ -34,10 +34,12 @@ def test_ros2_launch_nodes_and_rlg_launch_commands_are_the_same_nodes(name, tmp_
     assert [n["executable"] for n in nodes] == [s.executable for s in lp.profile(name)]
     for node, cmd, spec in zip(nodes, commands, lp.profile(name), strict=True):
         assert node["package"] == "rlg" and node["name"] == spec.executable
-        assert node["parameters"] == [str(params), {"use_sim_time": spec.use_sim_time}]
+        assert node["parameters"] == [str(params), spec.launch_parameters()]
         assert cmd[:3] == [sys.executable, "-m", spec.module]
         assert cmd[cmd.index("--params-file") + 1] == str(params)
         assert ("use_sim_time:=true" in cmd) == spec.use_sim_time
+        for key, value in spec.parameters.items():  # the same parameters, both ways
+            assert f"{key}:={value}" in cmd
     # Every executable is installed by setup.py under that name.
     setup = (REPO / "setup.py").read_text()
     for spec in lp.profile(name):
@@ -49,6 +51,8 @@ def test_profiles_content_and_environment():
                                               "level_controller"]
     assert [s.executable for s in lp.HARDWARE] == ["imu_node", "servo_bridge",
                                                    "touchdown_detector", "level_controller"]
+    # ros2 launch has no step that calls sim/start: the plant waits for its observers.
+    assert lp.SIM[0].parameters["autostart_wait_s"] > 0
     assert lp.environment("sim", {})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert lp.environment("sim", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})[
         "ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"

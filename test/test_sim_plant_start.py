@@ -94,3 +94,35 @@ def test_sim_start_accepts_once_every_known_endpoint_is_matched(context):
         executor.shutdown()
         plant.destroy_node()
         watcher.destroy_node()
+
+
+@pytest.mark.parametrize("observers", [True, False])
+def test_autostart_waits_for_a_detector_and_a_controller(context, observers):
+    from sensor_msgs.msg import JointState
+
+    plant = SimPlant(context=context, parameter_overrides=[
+        rclpy.parameter.Parameter("autostart_wait_s", value=3.0)])
+    watcher = rclpy.create_node("watcher", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (plant, watcher):
+        executor.add_node(n)
+    try:
+        started = time.monotonic()
+        for _ in range(40):  # 0.4 s: nobody is there yet, the clock must not run
+            executor.spin_once(timeout_sec=0.01)
+        assert not plant.running and plant.t == 0.0
+        if observers:  # a detector's subscription and a controller's publisher appear
+            watcher.create_subscription(JointState, "joint_states", lambda m: None, 10)
+            watcher.create_publisher(
+                JointState, "joint_commands",
+                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        while not plant.running:
+            assert time.monotonic() - started < 10.0
+            executor.spin_once(timeout_sec=0.01)
+        waited = time.monotonic() - started
+        # With observers it starts once they are matched; without, after autostart_wait_s.
+        assert waited < 2.5 if observers else 2.9 <= waited < 5.0
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        watcher.destroy_node()
