@@ -69,10 +69,10 @@ def throughput(tmp: Path) -> None:
         rec = start_recorder(env, tmp, name, "fsync:=true")
         wait_for_file(mcap_path(tmp / name), rec)
         pub = start_publisher(env, "stream", "--topic", "joint_states" if kind != "array"
-                              else "sim/contact_forces", "--kind", kind, "--rate-hz",
+                              else "sim/slip", "--kind", kind, "--rate-hz",
                               str(rate), "--count", str(count), *extra)
         # CPU from the moment the publisher has a subscriber (its start-up excluded)
-        topic = "/joint_states" if kind != "array" else "/sim/contact_forces"
+        topic = "/joint_states" if kind != "array" else "/sim/slip"
         while pub.poll() is None and not scan_counts(mcap_path(tmp / name)).get(topic):
             time.sleep(0.02)
         cpu0, t0 = _cpu_s(rec.pid), time.monotonic()
@@ -114,7 +114,7 @@ def write_60s_bag(bag: Path) -> int:
     types = {"/joint_states": "sensor_msgs/msg/JointState",
              "/joint_commands": "sensor_msgs/msg/JointState",
              "/sim/roll": "std_msgs/msg/Float64",
-             "/sim/contact_forces": "std_msgs/msg/Float64MultiArray",
+             "/sim/slip": "std_msgs/msg/Float64MultiArray",
              "/level_controller/state": "std_msgs/msg/Float64MultiArray",
              "/clock": "rosgraph_msgs/msg/Clock", "/imu/data": "sensor_msgs/msg/Imu",
              "/imu/data_raw": "sensor_msgs/msg/Imu", "/imu/roll": "std_msgs/msg/Float64",
@@ -132,7 +132,7 @@ def write_60s_bag(bag: Path) -> int:
                                              effort=tau)),
                ("/joint_commands", JointState(name=names, position=s["q_ref"][k, 0].tolist())),
                ("/sim/roll", Float64(data=r)),
-               ("/sim/contact_forces", Float64MultiArray(data=[
+               ("/sim/slip", Float64MultiArray(data=[
                    float(s["normal"][k, 0, 0]), float(s["friction"][k, 0, 0]),
                    float(s["normal"][k, 0, 1]), float(s["friction"][k, 0, 1])])),
                ("/clock", Clock())]

@@ -262,7 +262,8 @@ bag_recorder:
     # the node graph's topic contract, /clock and the simulator's ground truth (relative names)
     topics: [imu/data_raw, imu/data, imu/roll, imu/pitch, joint_states, joint_commands,
              diagnostics, touchdown, touchdown/left, touchdown/right, level_controller/state,
-             sim/roll, sim/base_pose, sim/contact_forces, sim/slip, /clock]
+             sim/roll, sim/base_pose, sim/contact/left, sim/contact/right, sim/slip,
+             /clock]
     discovery_period_s: 0.5
     # CHOICE: a killed recorder loses at most this much; each flush ends an MCAP chunk (a few
     # kB at the gear's rates), so 0.25 s keeps the index small and the loss short.

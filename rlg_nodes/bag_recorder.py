@@ -37,7 +37,7 @@ DEFAULT_TOPICS = [
     "joint_states", "joint_commands", "diagnostics",
     "touchdown", "touchdown/left", "touchdown/right",
     "level_controller/state",
-    "sim/roll", "sim/base_pose", "sim/contact_forces", "sim/slip",
+    "sim/roll", "sim/base_pose", "sim/contact/left", "sim/contact/right", "sim/slip",
     "/clock",
 ]
 

@@ -325,7 +325,8 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
     names = {}
     for topic in info.topics:
         for contract in ("joint_states", "sim/roll", "imu/data", "touchdown",
-                         "level_controller/state", "sim/contact_forces"):
+                         "level_controller/state", "sim/contact/left", "sim/contact/right",
+                         "sim/contact_forces"):
             if _suffix_match(topic, contract):
                 names[topic] = contract
     if "joint_states" not in names.values():
@@ -386,7 +387,11 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
             if "active" in labels and labels.index("active") < len(values):
                 lc_t.append(t)
                 lc.append(values[labels.index("active")] > 0.5)
-        elif kind == "sim/contact_forces" and contact_s is None:
+        elif kind.startswith("sim/contact/"):
+            if msg.wrench.force.z > 0.0:  # the normal force, stamped with its sim time
+                stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                contact_s = stamp if contact_s is None else min(contact_s, stamp)
+        elif kind == "sim/contact_forces" and contact_s is None:  # bags before the stamps
             f = list(msg.data)
             if len(f) >= 3 and (f[0] > 0.0 or f[2] > 0.0):
                 contact_s = t

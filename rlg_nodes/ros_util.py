@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import math
+import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -190,6 +191,16 @@ def make_executor(kind: str, context: Context | None = None) -> Executor:
     if kind == "events":
         from rclpy.experimental import EventsExecutor
 
+        # It enables faulthandler on sys.stderr, which fails where stderr is captured into a
+        # Python object (pytest's capsys): hand it the process's real stderr then.
+        try:
+            sys.stderr.fileno()
+        except (AttributeError, OSError, ValueError):
+            captured, sys.stderr = sys.stderr, sys.__stderr__
+            try:
+                return EventsExecutor(context=context)
+            finally:
+                sys.stderr = captured
         return EventsExecutor(context=context)
     if kind == "single":
         return SingleThreadedExecutor(context=context)

@@ -13,9 +13,11 @@ controllers, with servo_bridge's safety rules (rlg_nodes.drivers.servo_superviso
 bad commands, clamping to the joint limits, hold position when commands stop).
 Only a simulator knows, so on its own topics: ``sim/roll`` (std_msgs/Float64, true roll rad),
 ``sim/base_pose`` (geometry_msgs/PoseStamped in ``world``: REP 103, x forward, y left, z up),
-``sim/contact_forces`` (std_msgs/Float64MultiArray: normal and friction force of the left and
-right foot, N) and ``sim/slip`` (net slip of the left and right foot, then the distance
-each has slid in all, m).
+``sim/contact/left`` and ``sim/contact/right`` (geometry_msgs/WrenchStamped in the ground
+frame under that foot, ``<leg>_foot_ground``: force.x the friction along the ground toward
+world +x in the figure, force.z the normal force, N) and ``sim/slip`` (net slip of the left
+and right foot, then the distance each has slid in all, m). The stamped truth (base pose,
+contact) carries the sim time of its state: a reader times it by the stamp, not by arrival.
 With ``servo_interface: pty`` the simulated servos are instead exposed as emulated AX-18As
 (rlg_nodes.emulators.ax18) on a pseudo-terminal at ``servo_link_path``, driven by the plant's
 joint positions, rates and torques, and the real servo_bridge runs against them unchanged
@@ -45,7 +47,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
@@ -71,7 +73,7 @@ from rlg_sim.config import (
 from rlg_sim.controllers import JointPid, ThrustController
 from rlg_sim.landing import holding_torque
 from rlg_sim.params import Params, from_flat
-from rlg_sim.plant import JOINT_NAMES, Plant
+from rlg_sim.plant import JOINT_NAMES, LEGS, Plant
 
 #: Joint limits of the simulated servos [rad] (servo_bridge's prototype values).
 LOWER_LIMITS = [1.2, -2.6, 1.2, -2.6]
@@ -103,8 +105,10 @@ NODE_PARAMS = [
     Param("lockstep", False, "after each IMU sample, hold the clock until the joint_commands "
           "built on it arrive (once a controller answers samples): the landing then does not "
           "depend on message latency or machine load", dynamic=False),
-    Param("lockstep_timeout_s", 0.1, "lockstep: wall time to wait for a command before the "
-          "clock goes on without it", lo=1e-3, hi=10.0, dynamic=False),
+    Param("lockstep_timeout_s", 2.0, "lockstep: wall time to wait for a command before the "
+          "clock goes on without it; lockstep then pauses until the controller answers again, "
+          "so a dead controller costs this once, and a busy one (seconds on a loaded machine) "
+          "still gets its answer in", lo=1e-3, hi=60.0, dynamic=False),
     Param("steps_per_tick", 0, "control periods simulated per wall-timer tick (0: one IMU "
           "period's worth). Fewer, larger ticks cost the executor less; commands that arrive "
           "between ticks take effect at the next one", lo=0, hi=1000, dynamic=False),
@@ -178,7 +182,8 @@ class SimPlant(Node):
         self.pub_pitch_est = self.create_publisher(Float64, "imu/pitch", qos_profile_sensor_data)
         self.pub_roll = self.create_publisher(Float64, "sim/roll", 10)
         self.pub_pose = self.create_publisher(PoseStamped, "sim/base_pose", 10)
-        self.pub_forces = self.create_publisher(Float64MultiArray, "sim/contact_forces", 10)
+        self.pub_contact = [self.create_publisher(WrenchStamped, f"sim/contact/{leg}", 10)
+                            for leg in LEGS]
         self.pub_slip = self.create_publisher(Float64MultiArray, "sim/slip", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.sub_cmd = None
@@ -204,6 +209,9 @@ class SimPlant(Node):
         self._js = JointState(name=list(JOINT_NAMES))
         self._pose = PoseStamped()
         self._pose.header.frame_id = "world"
+        self._contact = [WrenchStamped() for _ in LEGS]
+        for msg, leg in zip(self._contact, LEGS, strict=True):
+            msg.header.frame_id = f"{leg}_foot_ground"
         self.reset_scenario()
         self._wall0 = time.monotonic()
         self._imu_wall: dict[tuple[int, int], float] = {}
@@ -212,6 +220,7 @@ class SimPlant(Node):
         self.commands_matched = 0  # commands that carry the stamp of one of our IMU samples
         self._awaiting: tuple[int, int] | None = None  # lockstep: the sample being answered
         self._await_since = 0.0
+        self._answering = False  # lockstep: the controller answers samples (until a timeout)
         self.lockstep_timeouts = 0
         self.imu_published = 0
         self._imu_before_answers = 0
@@ -319,6 +328,7 @@ class SimPlant(Node):
             if self.commands_matched == 0:  # the controller answers samples from here on
                 self._imu_before_answers = self.imu_published - 1
             self.commands_matched += 1
+            self._answering = True
         self.commands_received += 1
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
                                    self.t)
@@ -421,7 +431,11 @@ class SimPlant(Node):
             if time.monotonic() - self._await_since < self.p["lockstep_timeout_s"]:
                 return False
             self._awaiting = None
+            self._answering = False
             self.lockstep_timeouts += 1
+            self.warn.warning("lockstep", f"no joint_commands for the IMU sample within "
+                              f"lockstep_timeout_s = {self.p['lockstep_timeout_s']:g} s: "
+                              "running on until the controller answers again")
         p, s = self.params, self.plant.state
         dt = p.control_dt
         # Servo targets (held at the present position by the watchdog when commands stop).
@@ -464,7 +478,7 @@ class SimPlant(Node):
                             pitch, self.imu.filter.orientation_covariance())
         self._imu_wall[(stamp.sec, stamp.nanosec)] = time.monotonic()
         self.imu_published += 1
-        if self.p["lockstep"] and self.commands_matched > 0:
+        if self.p["lockstep"] and self._answering:
             self._awaiting = (stamp.sec, stamp.nanosec)
             self._await_since = time.monotonic()
         if len(self._imu_wall) > 2000:
@@ -497,9 +511,11 @@ class SimPlant(Node):
         half = 0.5 * float(s.roll[0])
         pose.pose.orientation.x, pose.pose.orientation.w = math.sin(half), math.cos(half)
         self.pub_pose.publish(pose)
-        self.pub_forces.publish(Float64MultiArray(data=[
-            float(s.normal[0, 0]), float(s.friction[0, 0]),
-            float(s.normal[0, 1]), float(s.friction[0, 1])]))
+        for i, (msg, pub) in enumerate(zip(self._contact, self.pub_contact, strict=True)):
+            msg.header.stamp = stamp
+            msg.wrench.force.x = float(s.friction[0, i])
+            msg.wrench.force.z = float(s.normal[0, i])
+            pub.publish(msg)
         self.pub_slip.publish(Float64MultiArray(data=[
             *(float(v) for v in s.contact.net_slip()[0]),
             *(float(v) for v in s.contact.slip_path[0])]))

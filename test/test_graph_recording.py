@@ -14,7 +14,9 @@ CONTRACT = {
     "imu/roll": "std_msgs/msg/Float64", "joint_states": "sensor_msgs/msg/JointState",
     "joint_commands": "sensor_msgs/msg/JointState", "touchdown": "std_msgs/msg/Bool",
     "level_controller/state": "std_msgs/msg/Float64MultiArray",
-    "sim/roll": "std_msgs/msg/Float64", "sim/contact_forces": "std_msgs/msg/Float64MultiArray",
+    "sim/roll": "std_msgs/msg/Float64", "sim/base_pose": "geometry_msgs/msg/PoseStamped",
+    "sim/contact/left": "geometry_msgs/msg/WrenchStamped",
+    "sim/contact/right": "geometry_msgs/msg/WrenchStamped",
     "/clock": "rosgraph_msgs/msg/Clock",
 }
 

@@ -3,7 +3,7 @@
 The profile's nodes (rlg_nodes.launch_profiles) run as separate processes with the parameter
 file. `sim` runs until the scenario's duration in sim time has passed, stops every node
 (SIGINT, then SIGTERM, then SIGKILL), and prints the landing summary of `rlg sim`, measured
-from the topics of the run (sim/roll, sim/contact_forces, sim/slip, joint_states, touchdown,
+from the topics of the run (sim/base_pose, sim/contact/*, sim/slip, joint_states, touchdown,
 imu/roll). `hardware` runs until Ctrl-C. Node output goes to log files (path on stderr).
 """
 
@@ -107,24 +107,36 @@ def stop_nodes(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> dict
 # -- monitoring and the summary ---------------------------------------------------------------
 
 class Recorder:
-    """Collects the signals the summary needs, stamped with the monitor's (sim) clock."""
+    """Collects the signals the summary needs.
+
+    The simulator's truth (base pose, contact) is timed by its header stamps, the sim time of
+    the state it carries: timing it by arrival would shift it by however long this monitor was
+    kept waiting (its sim clock jumps to the newest /clock while older messages queue), which
+    on a loaded machine moved the measured touchdown by 20 ms. Topics without a stamp
+    (imu/roll, touchdown, level_controller/state, sim/slip) are stamped on arrival.
+    """
 
     def __init__(self, node: Any) -> None:
+        from geometry_msgs.msg import PoseStamped, WrenchStamped
         from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, Float64, Float64MultiArray
 
         from rlg_nodes.touchdown_detector import LATCHED_QOS
+        from rlg_sim.plant import LEGS
 
         self.node = node
         self.series: dict[str, list] = {k: [] for k in (
-            "roll", "roll_est", "forces", "slip", "q", "effort", "touchdown", "lc_state")}
+            "roll", "roll_est", "contact_left", "contact_right", "slip", "q", "effort",
+            "touchdown", "lc_state")}
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         sub = node.create_subscription
-        sub(Float64, "sim/roll", lambda m: self._add("roll", m.data), 100)
+        sub(PoseStamped, "sim/base_pose", self._on_pose, 100)
         sub(Float64, "imu/roll", lambda m: self._add("roll_est", m.data), qos_profile_sensor_data)
-        sub(Float64MultiArray, "sim/contact_forces", lambda m: self._add("forces", list(m.data)),
-            100)
+        for leg in LEGS:
+            sub(WrenchStamped, f"sim/contact/{leg}",
+                lambda m, key=f"contact_{leg}": self.series[key].append(
+                    (_stamp_s(m), [m.wrench.force.z, m.wrench.force.x])), 100)
         sub(Float64MultiArray, "sim/slip", lambda m: self._add("slip", list(m.data)), 100)
         sub(JointState, "joint_states", self._on_js, best_effort)
         sub(Bool, "touchdown", lambda m: self._add("touchdown", m.data), LATCHED_QOS)
@@ -137,14 +149,25 @@ class Recorder:
     def _add(self, key: str, value: Any) -> None:
         self.series[key].append((self.now(), value))
 
+    def _on_pose(self, msg: Any) -> None:
+        from rlg_nodes.level_controller import roll_from_quaternion
+
+        o = msg.pose.orientation
+        self.series["roll"].append((_stamp_s(msg), roll_from_quaternion(o.x, o.y, o.z, o.w)))
+
     def _on_js(self, msg: Any) -> None:
         from rlg_sim.plant import JOINT_NAMES
 
         index = {n: i for i, n in enumerate(msg.name)}
         if all(n in index for n in JOINT_NAMES):
-            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            t = _stamp_s(msg)
             self.series["q"].append((t, [msg.position[index[n]] for n in JOINT_NAMES]))
             self.series["effort"].append((t, [msg.effort[index[n]] for n in JOINT_NAMES]))
+
+
+def _stamp_s(msg: Any) -> float:
+    """A message's header stamp [s]."""
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def _time_where(t: np.ndarray, flag: np.ndarray) -> float:
@@ -171,12 +194,15 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
     def num(x, nd=6):
         return None if x is None or not np.isfinite(x) else round(float(x), nd)
 
-    t_f, forces = arr("forces")
-    touching = forces[:, [0, 2]] > 0 if len(forces) else np.zeros((0, 2), bool)
-    hit = np.flatnonzero(touching.any(axis=1))
-    touchdown = float(t_f[hit[0]]) if len(hit) else math.inf
-    first = LEGS[int(np.argmax(touching[hit[0]] * (1 + forces[hit[0], [0, 2]])))] \
-        if len(hit) else None
+    # First contact: the earliest stamp with a normal force under either foot; on a tie, the
+    # foot pressed harder (as run_landing decides).
+    touchdown, first, first_normal = math.inf, None, 0.0
+    for name in LEGS:
+        t_c, c = arr(f"contact_{name}")
+        hit = np.flatnonzero(c[:, 0] > 0) if len(c) else []
+        if len(hit) and (t_c[hit[0]] < touchdown or
+                         (t_c[hit[0]] == touchdown and c[hit[0], 0] > first_normal)):
+            touchdown, first, first_normal = float(t_c[hit[0]]), name, float(c[hit[0], 0])
     td_rows = [t for t, v in series["touchdown"] if v]
     lc_trigger = min(td_rows) if td_rows else math.inf
     t_r, roll = arr("roll")
@@ -258,7 +284,8 @@ class GraphNotReadyError(RuntimeError):
 
 
 def wait_until_connected(node: Any, procs: dict[str, subprocess.Popen],
-                         timeout_s: float, recording: bool = False) -> None:
+                         timeout_s: float, recording: bool = False,
+                         executor: Any = None) -> None:
     """Wait until every node of the sim profile is up and connected, then start the clock.
 
     Up means: the controller publishes joint_commands, the detector subscribes joint_states
@@ -269,25 +296,33 @@ def wait_until_connected(node: Any, procs: dict[str, subprocess.Popen],
     import rclpy
     from std_srvs.srv import Trigger
 
+    def spin_once(timeout_sec: float) -> None:
+        if executor is None:
+            rclpy.spin_once(node, timeout_sec=timeout_sec)
+        else:
+            executor.spin_once(timeout_sec=timeout_sec)
+
     client = node.create_client(Trigger, "sim/start")
     deadline = time.monotonic() + timeout_s
     last = ""
     while time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        spin_once(0.05)
         dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
         if dead:
             raise GraphNotReadyError(f"nodes exited before the landing started: {dead}")
         extra = 1 if recording else 0  # the recorder subscribes everything too
         ready = (node.count_publishers("joint_commands") >= 1
                  and node.count_subscribers("joint_states") >= 2 + extra
-                 and node.count_subscribers("sim/roll") >= 1 + extra
+                 and node.count_subscribers("sim/base_pose") >= 1 + extra
                  and node.count_publishers("touchdown") >= 1
-                 and node.count_publishers("sim/roll") >= 1
+                 and node.count_publishers("sim/base_pose") >= 1
                  and client.service_is_ready())
         if ready:
             future = client.call_async(Trigger.Request())
-            rclpy.spin_until_future_complete(node, future, timeout_sec=5.0)
-            answer = future.result()
+            answer_by = time.monotonic() + 5.0
+            while not future.done() and time.monotonic() < answer_by:
+                spin_once(0.05)
+            answer = future.result() if future.done() else None
             if answer is not None and answer.success:
                 return
             last = answer.message if answer is not None else "sim/start did not answer"
@@ -309,6 +344,8 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     import rclpy
     from rclpy.parameter import Parameter
 
+    from rlg_nodes.ros_util import make_executor
+
     procs = start_nodes("sim", params_file, log_dir, env=env, record=record, extra={
         "sim_plant": ["-p", f"real_time_factor:={rtf}", "-p", "autostart:=false",
                       "-p", f"lockstep:={'true' if lockstep else 'false'}"]})
@@ -318,11 +355,17 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     rclpy.init()
     node = rclpy.create_node("launch_monitor", parameter_overrides=[
         Parameter("use_sim_time", value=True)])
+    # The monitor takes every topic of the landing (about 1,500 messages a second at real
+    # time): on the events executor, which builds no wait set per message, it keeps up.
+    executor = make_executor("events")
+    executor.add_node(node)
     rec = Recorder(node)
     try:
-        wait_until_connected(node, procs, timeout_s=60.0, recording=record is not None)
+        wait_until_connected(node, procs, timeout_s=60.0, recording=record is not None,
+                             executor=executor)
     except Exception:
         stop_nodes(procs)
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
         raise
@@ -330,10 +373,11 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     limit = timeout_s if timeout_s is not None else 60.0 + 3.0 * duration / max(rtf, 0.05)
     try:
         while time.monotonic() - started < limit:
-            rclpy.spin_once(node, timeout_sec=0.02)
+            executor.spin_once(timeout_sec=0.02)
             if on_tick is not None:
                 on_tick(rec.now(), procs)
-            if rec.series["roll"] and rec.series["roll"][-1][0] >= duration:
+            # The sim clock, not the newest sample taken: samples may still be queued.
+            if rec.now() >= duration:
                 break
             dead = [n for n, p in procs.items() if p.poll() is not None and n == "sim_plant"]
             if dead:
@@ -341,9 +385,24 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     finally:
         wall = time.monotonic() - started
         codes = stop_nodes(procs)
+        _drain(rec, executor)
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+    for key in ("roll", "contact_left", "contact_right", "q", "effort"):  # stamped: to the end
+        rec.series[key] = [r for r in rec.series[key] if r[0] <= duration + 1e-9]
     return rec.series, wall, codes
+
+
+def _drain(rec: Recorder, executor: Any, quiet_s: float = 0.3, limit_s: float = 10.0) -> None:
+    """Take what is still queued for the monitor, until nothing has come for quiet_s."""
+    end = time.monotonic() + limit_s
+    last, size = time.monotonic(), -1
+    while time.monotonic() < end and time.monotonic() - last < quiet_s:
+        executor.spin_once(timeout_sec=0.02)
+        n = sum(len(v) for v in rec.series.values())
+        if n != size:
+            last, size = time.monotonic(), n
 
 
 def run(args: argparse.Namespace) -> int:
