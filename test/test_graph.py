@@ -6,9 +6,13 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from nodeproc import CONFIG, Client
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
 
 from rlg_nodes.commands.launch import run_sim_graph, start_nodes, stop_nodes, summarize
 from rlg_nodes.commands.sim import _print_summary
@@ -65,45 +69,90 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys)
     assert math.degrees(np.sqrt(np.mean((roll[after] - head_roll) ** 2))) < 0.3
 
 
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
+    """Kill the controller: the plant runs on and the servos hold. Kill the plant: the
+    controller, still on a running clock (the test's), stops commanding on its stale IMU.
+
+    Every wait is on sim time (message stamps) with a generous wall deadline, so a loaded
+    machine that stalls a process only makes it slower, not different.
+    """
     procs = start_nodes("sim", CONFIG, tmp_path, env=domain,
                         extra={"sim_plant": ["-p", "real_time_factor:=0.5"]})
     client = Client(domain, "fault_watch")
     try:
-        seen = {"cmd": [], "js": [], "roll": [], "touchdown": []}
+        seen = {"cmd": [], "js": [], "touchdown": [], "lc_diag": []}
         node = client.node
+        clock_now = [0.0]  # sim time on the test's side: the newest stamp or clock it has seen
         node.create_subscription(JointState, "joint_commands",
-                                 lambda m: seen["cmd"].append(time.monotonic()), 10)
-        node.create_subscription(JointState, "joint_states",
-                                 lambda m: seen["js"].append(list(m.position)), 10)
-        node.create_subscription(Float64, "sim/roll", lambda m: seen["roll"].append(m.data), 10)
+                                 lambda m: seen["cmd"].append(clock_now[0]), 10)
+
+        def on_js(m):
+            clock_now[0] = max(clock_now[0], _stamp(m))
+            seen["js"].append((_stamp(m), list(m.position)))
+
+        node.create_subscription(JointState, "joint_states", on_js, 10)
         node.create_subscription(Bool, "touchdown", lambda m: seen["touchdown"].append(m.data),
                                  LATCHED_QOS)
+        node.create_subscription(DiagnosticArray, "diagnostics", lambda m: seen["lc_diag"].extend(
+            (clock_now[0], st.message) for st in m.status if st.name == "level_controller"), 50)
         # Landed and levelling (autostart: the plant runs from the start; the nodes catch up).
         assert client.spin_until(lambda: seen["touchdown"][-1:] == [True], 60)
-        client.spin_for(2.0)
+        assert client.spin_until(lambda: seen["js"][-1][0] > 2.5, 60)
         # 1. Kill the level controller: the servos hold their position, the plant runs on.
         procs["level_controller"].send_signal(signal.SIGKILL)
         procs["level_controller"].wait()
-        client.spin_for(1.5)  # past sim_plant's command_timeout_s (0.5 sim s)
-        n = len(seen["js"])
-        client.spin_for(1.0)
-        held = np.array(seen["js"][n:])
+        killed = seen["js"][-1][0]
+        # Past sim_plant's command_timeout_s (0.5 sim s), one more sim second of states.
+        assert client.spin_until(lambda: seen["js"][-1][0] >= killed + 2.0, 60), \
+            "the plant stopped when the controller died"
+        held = np.array([q for t, q in seen["js"] if killed + 1.0 <= t <= killed + 2.0])
         assert len(held) > 20 and np.ptp(held, axis=0).max() < 0.02
         assert procs["sim_plant"].poll() is None and procs["touchdown_detector"].poll() is None
         assert seen["touchdown"][-1] is True  # the detector keeps its state
         # 2. Restart a controller, then kill the plant: the controller stops commanding.
         procs.update(start_nodes("sim", CONFIG, tmp_path / "restart", env=domain,
                                  only=("level_controller",)))
-        assert client.spin_until(lambda: seen["cmd"] and time.monotonic() - seen["cmd"][-1] < 0.1,
-                                 30)
+        n_cmd = len(seen["cmd"])
+        assert client.spin_until(lambda: len(seen["cmd"]) > n_cmd + 20, 60)
+        # The test will take over /clock from where the plant stops, so the controller's
+        # sim-time timers keep running: only its stale-IMU guard can keep it quiet then.
+        clock = node.create_publisher(Clock, "/clock", 10)
+        imu = node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
+        assert client.spin_until(lambda: clock.get_subscription_count() >= 2  # lc, detector
+                                 and imu.get_subscription_count() >= 1, 60)
         procs["sim_plant"].send_signal(signal.SIGKILL)
         procs["sim_plant"].wait()
-        killed = time.monotonic()
-        client.spin_for(1.5)
+        killed = clock_now[0] = clock_now[0] + 0.02  # just past the plant's last /clock
+
+        def run_clock(until_s: float, feed_imu: bool = False, cond=lambda: False) -> bool:
+            deadline = time.monotonic() + 60.0
+            while clock_now[0] < until_s and not cond() and time.monotonic() < deadline:
+                clock_now[0] += 0.005
+                stamp = Time(nanoseconds=round(clock_now[0] * 1e9)).to_msg()
+                clock.publish(Clock(clock=stamp))
+                if feed_imu:
+                    msg = Imu()
+                    msg.header.stamp = stamp
+                    msg.orientation.w = 1.0
+                    imu.publish(msg)
+                client.executor.spin_once(timeout_sec=0.005)
+            return clock_now[0] >= until_s or cond()
+
+        assert run_clock(killed + 3.0)
+        late = [t for t in seen["cmd"] if t > killed + 0.5]
+        assert not late, f"{len(late)} commands built on an IMU that stopped at {killed:.3f} s"
+        # The controller's timers ran (its 1 s diagnostics came) and it said why it is quiet.
+        stale = [m for t, m in seen["lc_diag"] if t > killed + 0.5]
+        assert stale and all("stale" in m for m in stale), stale
         assert procs["level_controller"].poll() is None
-        assert not [t for t in seen["cmd"] if t > killed + 0.5]
         assert procs["touchdown_detector"].poll() is None
+        # Fresh samples bring the commands back: the silence was the guard's.
+        n_cmd = len(seen["cmd"])
+        assert run_clock(math.inf, feed_imu=True, cond=lambda: len(seen["cmd"]) > n_cmd + 20)
     finally:
         client.close()
         codes = stop_nodes(procs)

@@ -1,8 +1,10 @@
 """level_controller as a process: posture before touchdown, levelling after, stale IMU, params."""
 
 import math
+import time
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from nodeproc import Client, start, stop
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -29,6 +31,9 @@ def graph(ros_env, tmp_path):
                                     lambda m: commands.append(list(m.position)), 10)
     imu = client.node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
     touchdown = client.node.create_publisher(Bool, "touchdown", LATCHED_QOS)
+    # Up and connected: the timer's posture arrives, and our samples reach the node.
+    assert client.spin_until(lambda: len(commands) > 3 and imu.get_subscription_count() > 0
+                             and touchdown.get_subscription_count() > 0, 60)
     yield proc, client, commands, imu, touchdown
     client.close()
     assert stop(proc) == 0
@@ -41,22 +46,27 @@ def _imu(pub, roll):
     pub.publish(msg)
 
 
-def _feed(client, pub, roll, seconds):
-    for _ in range(int(seconds / 0.005)):
+def _feed_until(client, pub, roll, cond, timeout_s=60.0) -> bool:
+    """Samples every 5 ms until cond() holds (False after timeout_s of wall time)."""
+    deadline = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < deadline:
         _imu(pub, roll)
         client.spin_for(0.005)
+    return cond()
 
 
 def test_holds_posture_then_levels_after_touchdown(graph):
     proc, client, commands, imu, touchdown = graph
-    assert client.spin_until(lambda: len(commands) > 5, 20)
     t1, t2 = inverse_kinematics(P.foot_x, P.foot_y, P.leg)
     posture = [float(t1), float(t2)] * 2
-    # Before touchdown a tilt changes nothing: the descent posture is held.
-    _feed(client, imu, math.radians(5.0), 0.3)
-    assert commands[-1] == pytest.approx(posture, abs=1e-9)
+    # Before touchdown a tilt changes nothing: the descent posture is held, sample after sample.
+    n = len(commands)
+    assert _feed_until(client, imu, math.radians(5.0), lambda: len(commands) > n + 30)
+    for command in commands[n:]:
+        assert command == pytest.approx(posture, abs=1e-9)
     touchdown.publish(Bool(data=True))
-    _feed(client, imu, math.radians(5.0), 0.3)
+    assert _feed_until(client, imu, math.radians(5.0),
+                       lambda: abs(commands[-1][0] - posture[0]) > 0.01)
     # Right side down: the left leg shortens (theta1 up), the right lengthens.
     left_hip, right_hip = commands[-1][0], commands[-1][2]
     assert left_hip > posture[0] + 0.01 and right_hip < posture[2] - 0.01
@@ -73,7 +83,9 @@ def test_each_imu_sample_is_answered_with_its_stamp(ros_env, tmp_path):
             lambda m: stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), 50)
         imu = client.node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
         touchdown = client.node.create_publisher(Bool, "touchdown", LATCHED_QOS)
-        assert client.spin_until(lambda: len(stamps) > 3, 20)  # the timer's posture, no IMU
+        # The timer's posture (no IMU yet), and our samples reach the node.
+        assert client.spin_until(lambda: len(stamps) > 3 and imu.get_subscription_count() > 0
+                                 and touchdown.get_subscription_count() > 0, 60)
         sent = []
         for phase in range(2):  # before and after touchdown
             if phase:
@@ -85,8 +97,9 @@ def test_each_imu_sample_is_answered_with_its_stamp(ros_env, tmp_path):
                 msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round(t % 1 * 1e9)
                 imu.publish(msg)
                 sent.append(round(t, 6))
-                client.spin_for(0.005)
-        client.spin_for(0.1)
+                # Paced by the answers (a loaded machine would otherwise overflow the node's
+                # 5-sample sensor queue); a lost sample only costs the wait.
+                client.spin_until(lambda t=t: stamps and round(stamps[-1], 6) == round(t, 6), 5)
         answered = [round(t, 6) for t in stamps if t < 1000.0]
         # One command per sample, in order (loopback best-effort may drop one or two).
         assert len(answered) >= 0.97 * len(sent)
@@ -99,18 +112,27 @@ def test_each_imu_sample_is_answered_with_its_stamp(ros_env, tmp_path):
 
 def test_stale_imu_stops_the_commands(graph):
     proc, client, commands, imu, touchdown = graph
-    _feed(client, imu, 0.0, 0.2)  # commands answer the samples
+    status = []  # (commands received by then, level_controller's diagnostics message)
+    client.node.create_subscription(DiagnosticArray, "diagnostics", lambda m: status.extend(
+        (len(commands), st.message) for st in m.status if st.name == "level_controller"), 10)
     touchdown.publish(Bool(data=True))
-    _feed(client, imu, 0.0, 0.3)
+    # Levelling on the samples (its diagnostics say so), each answered with a command.
+    assert _feed_until(client, imu, 0.0, lambda: status and status[-1][1] == "levelling")
     n = len(commands)
-    assert n > 20
-    client.spin_for(0.5)  # no imu/data: nothing more may be built on old data
-    assert len(commands) - n <= 15  # the ones in flight within imu_timeout_s (50 ms)
+    assert _feed_until(client, imu, 0.0, lambda: len(commands) > n + 20)
+    n = len(commands)
+    # No imu/data: wait until the node, whose timer keeps running, reports it stale.
+    seen = len(status)
+    assert client.spin_until(lambda: any("stale" in m for _, m in status[seen:]), 60)
+    # Only what was queued when the samples stopped may still come: at most the node's
+    # sensor-data queue (5 samples) and our joint_commands queue (10 commands).
     stopped = len(commands)
-    client.spin_for(0.3)
-    assert len(commands) == stopped
-    _feed(client, imu, 0.0, 0.2)
-    assert len(commands) > stopped  # and it resumes with fresh data
+    assert stopped - n <= 15
+    # A further report, still stale, and nothing more was built on old data in between.
+    seen = len(status)
+    assert client.spin_until(lambda: len(status) > seen, 60)
+    assert "stale" in status[-1][1] and len(commands) == stopped
+    assert _feed_until(client, imu, 0.0, lambda: len(commands) > stopped)  # fresh data: resumes
     # The enable service switches it off and on.
     assert client.call(SetBool, "level_controller/enable", SetBool.Request(data=False)).success
 
