@@ -31,13 +31,15 @@ Numerics
   which
   is unconditionally stable for the knee's tiny inertia (explicit Kd at 1 ms has its pole at
   Kd / M22 = 2.7e3 rad/s and diverges). The reference q_ref and the integral torque tau_i
-  come from the controller at its own rate. Torques saturate at the motor limit; a saturated
-  joint's torque is held at the limit in the implicit solve.
+  come from the controller at its own rate. Torques saturate at the motor limit: each leg's
+  two joints are solved exactly for tau = clip(u - D qdd) (servo_solve: an active set over
+  the two joints, so that a joint held at the limit never drags the other one along).
 - Contact and friction forces are explicit.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -316,40 +318,17 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust,
     M12 = Md + Mc * c2
 
     # Joint servos, implicit in q and qd: tau = u - D qdd with
-    # u = Kp (q_ref - q - h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2.
-    # A joint over the torque limit is held there (D = 0, u = +-tmax), the rest stay implicit.
+    # u = Kp (q_ref - q - h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2, saturated at
+    # the motor limit; servo_solve solves each leg exactly (see there).
     u = kp * (q_ref - q - h * qd) + kd * (qd_ref - qd) + tau_i
-    De = np.full(u.shape, kd * h + kp * h * h)
-    for _ in range(2):
-        A11 = M11 + De[..., 0]
-        A22 = Me + De[..., 1]
-        det = A11 * A22 - M12 * M12
-        r1 = u[..., 0] + rhs1
-        r2 = u[..., 1] + rhs2
-        a1 = (A22 * r1 - M12 * r2) / det
-        a2 = (A11 * r2 - M12 * r1) / det
-        tau[..., 0] = u[..., 0] - De[..., 0] * a1
-        tau[..., 1] = u[..., 1] - De[..., 1] * a2
-        sat = np.abs(tau) > tmax * (1.0 + 1e-12)
-        if not sat.any():
-            break
-        u = np.where(sat, np.minimum(np.maximum(tau, -tmax), tmax), u)
-        De = np.where(sat, 0.0, De)
-    else:
-        # Holding one joint pushed the other over: clip it too, and keep the accelerations
-        # consistent with the torques actually applied. Only in the entries where that
-        # happened, so that each entry's result does not depend on the rest of the batch.
-        n = sat.shape[0]
-        redo = np.zeros((n, 1, 1), dtype=np.bool_)
-        for i in range(n):
-            redo[i, 0, 0] = sat[i].any()
-        tau[:] = np.where(redo, np.minimum(np.maximum(tau, -tmax), tmax), tau)
-        det = M11 * Me - M12 * M12
-        b1 = tau[..., 0] + rhs1
-        b2 = tau[..., 1] + rhs2
-        redo2 = redo[:, :, 0]
-        a1 = np.where(redo2, (Me * b1 - M12 * b2) / det, a1)
-        a2 = np.where(redo2, (M11 * b2 - M12 * b1) / det, a2)
+    D = kd * h + kp * h * h
+    a1 = np.empty(M11.shape)
+    a2 = np.empty(M11.shape)
+    for i in range(u.shape[0]):
+        for leg in range(2):
+            a1[i, leg], a2[i, leg], tau[i, leg, 0], tau[i, leg, 1] = servo_solve(
+                M11[i, leg], M12[i, leg], Me, D, u[i, leg, 0], u[i, leg, 1],
+                rhs1[i, leg], rhs2[i, leg], tmax)
 
     # Semi-implicit Euler.
     qd[..., 0] += h * a1
@@ -363,3 +342,94 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust,
     normal[:] = fn
     friction[:] = ff
     foot[:] = foot_pos
+
+
+# -- the joint servos' torque limit: an exact solve of one leg's two joints ------------------
+#: Relative tolerance of the torque limit test (rounding of a torque exactly at the limit).
+_LIMIT_TOL = 1e-12
+
+
+@njit(cache=True)
+def servo_solve(M11, M12, M22, D, u1, u2, r1, r2, tmax):  # pragma: no cover - compiled
+    """Joint accelerations and servo torques of one leg: (a1, a2, tau1, tau2).
+
+    Solves M a = r + tau with tau_j = clip(u_j - D a_j, -tmax, tmax): the servo's PD,
+    implicit in the step (u its explicit part, D = Kd h + Kp h^2), saturated at the motor
+    limit; r the other generalised forces. The solution is unique: M a - r - tau(a) is
+    strictly monotone in a (M is positive definite, each -tau_j(a_j) is non-decreasing).
+
+    Why an active set: holding every joint that the unsaturated solve puts over the limit
+    also held, at the knee's saturation, a hip that needs a fraction of the limit once the
+    knee is held; held, the hip lost its implicit damping and chattered between +-tmax, and
+    the landing depended on the step. The order below gives the exact solution in at most
+    four 2x2 solves (the common case, both within the limit, in one).
+    """
+    # Both joints implicit.
+    A11 = M11 + D
+    A22 = M22 + D
+    det = A11 * A22 - M12 * M12
+    b1 = u1 + r1
+    b2 = u2 + r2
+    a1 = (A22 * b1 - M12 * b2) / det
+    a2 = (A11 * b2 - M12 * b1) / det
+    tau1 = u1 - D * a1
+    tau2 = u2 - D * a2
+    lim = tmax * (1.0 + _LIMIT_TOL)
+    if abs(tau1) <= lim and abs(tau2) <= lim:
+        return a1, a2, tau1, tau2
+    # Hold the most violated joint at the limit first (any violated joint would do).
+    if abs(tau1) >= abs(tau2):
+        return _hold_first(M11, M12, M22, D, u1, u2, r1, r2, math.copysign(tmax, tau1), tmax)
+    a2, a1, tau2, tau1 = _hold_first(M22, M12, M11, D, u2, u1, r2, r1,
+                                     math.copysign(tmax, tau2), tmax)
+    return a1, a2, tau1, tau2
+
+
+@njit(cache=True)
+def _hold_first(Mjj, Mjk, Mkk, D, uj, uk, rj, rk, cj, tmax):  # pragma: no cover - compiled
+    """servo_solve once joint j, over the limit with both joints implicit, is held at cj.
+
+    Returns (aj, ak, tau_j, tau_k). With tau_j fixed, each joint's PD torque
+    w(t) = u - D a(t) falls with its own torque t (slope -D (M^-1)_jj), so:
+    1. j held, k implicit: j still pushes past the limit (its reduced 1-D problem has the
+       Schur complement for mass); done unless k is over the limit.
+    2. k held too at ck: k pushes past its limit (same argument, j fixed); done if j's PD
+       torque u_j - D a_j is still beyond cj (k's held torque can pull it back through the
+       coupling M12).
+    3. Otherwise j is released: implicit against k held, clipped if it goes past the other
+       limit; k then still pushes past ck (its margin, (1 + D (M^-1)_kk) times its excess in
+       step 1, exceeds the shift D^2 (M^-1)_jk^2 / (1 + D (M^-1)_jj) times that excess).
+    """
+    lim = tmax * (1.0 + _LIMIT_TOL)
+    # 1. j held at cj, k implicit with the held torque as a known input.
+    Akk = Mkk + D
+    det = Mjj * Akk - Mjk * Mjk
+    bj = rj + cj
+    bk = rk + uk
+    aj = (Akk * bj - Mjk * bk) / det
+    ak = (Mjj * bk - Mjk * bj) / det
+    tk = uk - D * ak
+    if abs(tk) <= lim:
+        return aj, ak, cj, tk
+    # 2. Both held.
+    ck = math.copysign(tmax, tk)
+    det = Mjj * Mkk - Mjk * Mjk
+    bk = rk + ck
+    aj = (Mkk * bj - Mjk * bk) / det
+    ak = (Mjj * bk - Mjk * bj) / det
+    if (uj - D * aj) * cj >= tmax * tmax:
+        return aj, ak, cj, ck
+    # 3. j released, k held.
+    Ajj = Mjj + D
+    det = Ajj * Mkk - Mjk * Mjk
+    bj = rj + uj
+    aj = (Mkk * bj - Mjk * bk) / det
+    ak = (Ajj * bk - Mjk * bj) / det
+    tj = uj - D * aj
+    if abs(tj) > lim:
+        tj = math.copysign(tmax, tj)
+        det = Mjj * Mkk - Mjk * Mjk
+        bj = rj + tj
+        aj = (Mkk * bj - Mjk * bk) / det
+        ak = (Mjj * bk - Mjk * bj) / det
+    return aj, ak, tj, ck
