@@ -8,6 +8,9 @@ anti-windup) and publishes ``joint_commands`` (sensor_msgs/JointState positions,
 ``trigger: imu`` (the default) one for each imu/data sample, carrying that sample's stamp, and
 at ``rate_hz`` from a timer while no samples arrive; with ``trigger: timer`` at ``rate_hz``.
 ``level_controller/enable`` (std_srvs/SetBool) forces it on or off.
+``level_controller.law`` picks the law as in `rlg sim`: ``pi`` (eq. 25) or ``pi_rate_load``,
+which also takes the gyro's roll rate from imu/data and subscribes ``joint_states`` for the
+hip efforts (rlg_sim.controllers.LevelController, the same code).
 ``level_controller/state`` (std_msgs/Float64MultiArray, labelled) carries error, integral,
 height change, foot targets, active and clamped (output pinned or a foot target pulled inside
 the reach) for plotting; ``diagnostics`` says why it is not commanding.
@@ -31,9 +34,13 @@ from std_srvs.srv import SetBool
 
 from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.touchdown_detector import LATCHED_QOS
+from rlg_sim.config import LEVEL_LAWS
 from rlg_sim.controllers import LevelController
 from rlg_sim.params import LegParams, LevelParams
 from rlg_sim.plant import JOINT_NAMES
+
+#: The joints whose efforts the pi_rate_load law balances (left, right).
+HIPS = ("left_hip", "right_hip")
 
 STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m",
                 "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active", "clamped")
@@ -45,6 +52,15 @@ PARAMS = [
           lo=0.0, hi=1000.0),
     Param("level_controller.max_height_change_m", 0.04, "clamp of the height change, m",
           lo=1e-4, hi=1.0),
+    Param("level_controller.law", "pi", "pi: the paper's eq. 25 on the roll; pi_rate_load adds "
+          "rate_gain * the gyro's roll rate (imu/data) and load_gain * the low-passed "
+          "difference of the hip efforts (joint_states)", choices=LEVEL_LAWS, dynamic=False),
+    Param("level_controller.rate_gain_m_per_rad_s", 0.01, "pi_rate_load: roll-rate gain, "
+          "m/(rad/s)", lo=0.0, hi=10.0),
+    Param("level_controller.load_gain_m_per_nm", 0.005, "pi_rate_load: hip-load balance gain, "
+          "m/(N m)", lo=0.0, hi=10.0),
+    Param("level_controller.load_filter_s", 0.02, "pi_rate_load: low-pass time constant of "
+          "the hip efforts, s", lo=0.0, hi=1.0),
     Param("posture.foot_x_m", -0.05, "descent posture: foot x in the hip frame, m",
           lo=-1.0, hi=1.0, dynamic=False),
     Param("posture.foot_y_m", -0.15, "descent posture: foot y in the hip frame (< 0), m",
@@ -91,6 +107,8 @@ class LevelControllerNode(Node):
         self.lc.joint_targets(np.zeros(1), p["posture.foot_x_m"], p["posture.foot_y_m"],
                               self.leg, margin=p["reach_margin_m"])
         self.roll: float | None = None
+        self.roll_rate = np.zeros(1)  # the gyro's roll rate [rad/s] of the latest sample
+        self.hip_effort: np.ndarray | None = None  # (1, 2) left, right hip [N m]
         self.roll_time: float | None = None
         self.roll_stamp: float | None = None
         self.roll_header_stamp = None
@@ -99,6 +117,7 @@ class LevelControllerNode(Node):
         self.last_tick: float | None = None
         self.status = "waiting for imu/data"
         self.refused = 0
+        self.js_refused = 0
         self.clamped_ticks = 0
         self.commands_sent = 0
 
@@ -107,6 +126,9 @@ class LevelControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_subscription(Imu, "imu/data", self._on_imu, qos_profile_sensor_data)
         self.create_subscription(Bool, "touchdown", self._on_touchdown, LATCHED_QOS)
+        if p["level_controller.law"] == "pi_rate_load":  # the load term reads the hips
+            self.create_subscription(JointState, "joint_states", self._on_joint_states,
+                                     qos_profile_sensor_data)
         self.create_service(SetBool, "level_controller/enable", self._on_enable)
         self.timer = self.create_timer(1.0 / p["rate_hz"], self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -119,7 +141,11 @@ class LevelControllerNode(Node):
     def _gains(p: dict[str, Any]) -> LevelParams:
         return LevelParams(p["level_controller.kp_m_per_rad"],
                            p["level_controller.ki_m_per_rad_s"],
-                           p["level_controller.max_height_change_m"])
+                           p["level_controller.max_height_change_m"],
+                           law=p["level_controller.law"],
+                           rate_gain=p["level_controller.rate_gain_m_per_rad_s"],
+                           load_gain=p["level_controller.load_gain_m_per_nm"],
+                           load_filter_s=p["level_controller.load_filter_s"])
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -149,12 +175,31 @@ class LevelControllerNode(Node):
         if self.roll_stamp is not None and stamp < self.roll_stamp:
             return self._refuse(f"stamp {stamp:.6f} s is before the previous "
                                 f"{self.roll_stamp:.6f} s")
+        rate = msg.angular_velocity.x  # REP 103: about x, the roll axis
+        if not math.isfinite(rate):
+            return self._refuse(f"angular_velocity.x {rate!r} is not finite")
         self.roll = roll_from_quaternion(*values)
+        self.roll_rate[0] = rate
         self.roll_stamp = stamp
         self.roll_header_stamp = msg.header.stamp
         self.roll_time = self._now()
         if self.p["trigger"] == "imu":
             self._step()
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        index = {n: i for i, n in enumerate(msg.name)}
+        if len(index) != len(msg.name):
+            return self._refuse_js(f"joint names {list(msg.name)} repeat a name")
+        if any(n not in index or index[n] >= len(msg.effort) for n in HIPS):
+            return self._refuse_js(f"no effort for {', '.join(HIPS)} in {list(msg.name)}")
+        effort = [msg.effort[index[n]] for n in HIPS]
+        if not all(math.isfinite(e) for e in effort):
+            return self._refuse_js(f"hip efforts {effort} are not finite")
+        self.hip_effort = np.array([effort])
+
+    def _refuse_js(self, why: str) -> None:
+        self.js_refused += 1
+        self.warn.warning("refused_js", f"joint_states refused: {why}")
 
     def _on_touchdown(self, msg: Bool) -> None:
         if msg.data and self.p["engage_on_touchdown"] and not self.lc.active[0]:
@@ -195,7 +240,9 @@ class LevelControllerNode(Node):
             self.warn.warning("stale", f"not commanding: {self.status}")
             return
         roll = self.roll if fresh else 0.0
-        y_inc = self.lc.update(np.array([roll]), dt if active else 0.0)
+        y_inc = self.lc.update(np.array([roll]), dt if active else 0.0,
+                               roll_rate=self.roll_rate if fresh else None,
+                               hip_effort=self.hip_effort)
         p = self.p
         q_ref, clamped = self.lc.joint_targets(y_inc, p["posture.foot_x_m"],
                                                p["posture.foot_y_m"], self.leg,
@@ -229,7 +276,8 @@ class LevelControllerNode(Node):
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("active", bool(self.lc.active[0])), ("commands_sent", self.commands_sent),
             ("missed_periods", self.missed_periods),
-            ("imu_refused", self.refused), ("clamped_ticks", self.clamped_ticks),
+            ("imu_refused", self.refused), ("joint_states_refused", self.js_refused),
+            ("clamped_ticks", self.clamped_ticks),
             ("height_change_m", f"{float(self.lc.y_inc[0]):.5f}"))]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()

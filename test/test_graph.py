@@ -31,24 +31,45 @@ def domain(ros_env, monkeypatch):
     return ros_env
 
 
-def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys):
+def _config_with_law(tmp_path, law: str):
+    """The prototype's parameter file with another level-controller law."""
+    text = CONFIG.read_text()
+    assert "      law: pi   " in text
+    path = tmp_path / f"prototype_{law}.yaml"
+    path.write_text(text.replace("      law: pi   ", f"      law: {law}   ", 1))
+    return path
+
+
+@pytest.mark.parametrize("law", ["pi", "pi_rate_load"])
+def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys, law):
     duration = 4.0
-    series, wall, codes = run_sim_graph(CONFIG, duration, 0.5, tmp_path, env=domain)
+    config = _config_with_law(tmp_path, law)
+    params = load_params(config)
+    assert params.level.law == law
+    series, wall, codes = run_sim_graph(config, duration, 0.5, tmp_path, env=domain)
     assert codes == {"sim_plant": 0, "touchdown_detector": 0, "level_controller": 0}
-    graph = summarize(series, P, duration, wall)
-    ref = run_landing(P, roll_sensor=ImuRollSensor(**imu_options_from_config(None)),
+    graph = summarize(series, params, duration, wall)
+    ref = run_landing(params, roll_sensor=ImuRollSensor(**imu_options_from_config(config)),
                       duration_s=duration)
     head = ref.summary()
+    assert graph["level_law"] == head["level_law"] == law
     # The same summary as `rlg sim`, key for key, and it prints as `rlg sim` prints it.
     assert set(head) <= set(graph)
     assert graph["outcome"] == head["outcome"] == "levelled"
-    assert graph["level_law"] == head["level_law"]
-    assert graph["torque_saturated_s"] == head["torque_saturated_s"] == 0.0
-    assert graph["reach_saturated_s"] == pytest.approx(head["reach_saturated_s"], abs=0.02)
-    assert graph["final_height_change_m"] == pytest.approx(head["final_height_change_m"],
-                                                           abs=0.003)
-    for leg in ("left", "right"):
-        assert graph["slide_path_m"][leg] == pytest.approx(head["slide_path_m"][leg], abs=0.005)
+    if law == "pi":  # the law on the roll alone: the graph's loop is the headless one
+        assert graph["torque_saturated_s"] == head["torque_saturated_s"] == 0.0
+        assert graph["reach_saturated_s"] == pytest.approx(head["reach_saturated_s"], abs=0.02)
+        assert graph["final_height_change_m"] == pytest.approx(head["final_height_change_m"],
+                                                               abs=0.003)
+        for leg in ("left", "right"):
+            assert graph["slide_path_m"][leg] == pytest.approx(head["slide_path_m"][leg],
+                                                               abs=0.005)
+            assert graph["leg_height_change_m"][leg] == pytest.approx(
+                head["leg_height_change_m"][leg], abs=0.003)
+    # pi_rate_load also acts on the hip efforts, which reach the node over joint_states at
+    # 200 Hz outside the lockstep, where rlg sim feeds the law the plant's torques at 1 kHz:
+    # its graph landing agrees on the outcome, touchdown, settle time and roll (below), not
+    # on each foot's millimetres of slide (3 against 13 mm on the left).
     _print_summary(graph)
     assert "outcome levelled" in capsys.readouterr().out
     assert graph["first_contact"] == head["first_contact"] == "left"
@@ -57,9 +78,6 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys)
     assert not graph["tipped_over"]
     assert graph["level_settle_s"] == pytest.approx(head["level_settle_s"], abs=0.1)
     assert graph["final_roll_deg"] == pytest.approx(head["final_roll_deg"], abs=0.5)
-    for leg in ("left", "right"):
-        assert graph["leg_height_change_m"][leg] == pytest.approx(
-            head["leg_height_change_m"][leg], abs=0.003)
     assert graph["roll_estimate_rms_error_deg"] <= 0.5
     # The roll traces agree sample by sample.
     t = np.array([r[0] for r in series["roll"]])

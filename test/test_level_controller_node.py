@@ -150,3 +150,63 @@ def test_bad_gain_is_refused_and_the_node_keeps_running(graph):
                       SetParameters.Request(parameters=[good]))
     assert res.results[0].successful
     assert client.spin_until(lambda: len(commands) > 3, 10) and proc.poll() is None
+
+
+def test_pi_rate_load_law_acts_on_the_gyro_and_the_hip_loads(ros_env, tmp_path):
+    """The node runs the file's second law: rate and hip-load terms, as rlg sim's."""
+    proc = start("rlg_nodes.level_controller", ros_env, tmp_path, "level_controller",
+                 overrides={"level_controller.law": "pi_rate_load"})
+    client = Client(ros_env)
+    try:
+        commands, status = [], []
+        node = client.node
+        node.create_subscription(JointState, "joint_commands",
+                                 lambda m: commands.append(list(m.position)), 10)
+        node.create_subscription(DiagnosticArray, "diagnostics", lambda m: status.extend(
+            {kv.key: kv.value for kv in st.values} for st in m.status
+            if st.name == "level_controller"), 10)
+        imu = node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
+        js = node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
+        touchdown = node.create_publisher(Bool, "touchdown", LATCHED_QOS)
+        assert client.spin_until(lambda: len(commands) > 3 and imu.get_subscription_count() > 0
+                                 and js.get_subscription_count() > 0
+                                 and touchdown.get_subscription_count() > 0, 60)
+        t1, _ = inverse_kinematics(P.foot_x, P.foot_y, P.leg)
+        touchdown.publish(Bool(data=True))
+
+        def level_with(rate, hips):
+            """Feed level samples with this gyro rate and these hip efforts until the left
+            hip command settles; returns its change from the posture [rad]."""
+            n = len(commands)
+
+            def feed():
+                state = JointState(name=["left_hip", "left_knee", "right_hip", "right_knee"],
+                                   position=[0.0] * 4, effort=[hips[0], 0.0, hips[1], 0.0])
+                js.publish(state)
+                msg = Imu()
+                msg.orientation.w = 1.0
+                msg.angular_velocity.x = rate
+                imu.publish(msg)
+                client.spin_for(0.005)
+                return len(commands) > n + 40
+
+            deadline = time.monotonic() + 60.0
+            while not feed() and time.monotonic() < deadline:
+                pass
+            return commands[-1][0] - float(t1)
+
+        # Level and still: nothing to do. Rolling right side down at 1 rad/s: the rate term
+        # (0.01 m per rad/s) shortens the left leg at once (theta1 up), with no roll yet.
+        assert abs(level_with(0.0, (-0.45, -0.45))) < 1e-3
+        assert level_with(1.0, (-0.45, -0.45)) > 0.01
+        # The left hip carrying more (more negative effort): the left leg shortens too.
+        assert level_with(0.0, (-0.9, -0.45)) > 0.005
+        # A joint_states with a name twice is refused, counted, and the node runs on.
+        js.publish(JointState(name=["left_hip", "left_hip", "right_hip", "right_knee"],
+                              position=[0.0] * 4, effort=[0.0] * 4))
+        assert client.spin_until(lambda: status and int(status[-1]["joint_states_refused"]) >= 1,
+                                 60)
+        assert proc.poll() is None
+    finally:
+        client.close()
+        assert stop(proc) == 0
