@@ -156,7 +156,7 @@ class SimPlant(Node):
         self.warn = ThrottledLog(self.get_logger())
         if self.get_parameter("use_sim_time").value:
             raise StartupError("sim_plant is the clock source: run it without use_sim_time")
-        self.p = declare_parameters(self, NODE_PARAMS + _model_params())
+        self.p = declare_parameters(self, NODE_PARAMS + _model_params(), on_change=self._on_change)
         flat = {(sec, key): self.p[key] for (sec, key) in SPECS}
         try:
             self.params: Params = from_flat(validate_model_values(flat))
@@ -270,6 +270,18 @@ class SimPlant(Node):
             self.bus.close()
             self.bus = None
         super().destroy_node()
+
+    def _on_change(self, update: dict[str, Any]) -> str | None:
+        """The runtime parameters take effect at once (the rest are read-only)."""
+        self.p = {**self.p, **update}
+        if "real_time_factor" in update:  # the wall timer's period sets the pace
+            self.timer.cancel()
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(self._tick_period(update["real_time_factor"]),
+                                           self._tick)
+        if "command_timeout_s" in update:
+            self.sup.config.command_timeout_s = float(update["command_timeout_s"])
+        return None
 
     def _tick_period(self, rtf: float) -> float:
         period = self.params.control_dt * self.steps_per_tick
