@@ -24,16 +24,23 @@ class NodeSpec:
     module: str
     use_sim_time: bool = False
     parameters: dict[str, Any] = field(default_factory=dict)
+    #: a parameter that is given the parameter file's own path (sim_plant reads the imu_node
+    #: section from it, as rlg sim does)
+    params_file_parameter: str | None = None
 
-    def launch_parameters(self) -> dict[str, Any]:
-        return {"use_sim_time": self.use_sim_time, **self.parameters}
+    def launch_parameters(self, params_file: Any = None) -> dict[str, Any]:
+        out = {"use_sim_time": self.use_sim_time, **self.parameters}
+        if self.params_file_parameter is not None and params_file is not None:
+            out[self.params_file_parameter] = params_file
+        return out
 
 
 #: The simulated gear: sim_plant stands in for imu_node + servo_bridge and owns /clock.
 SIM = (
     # The clock starts once the detector and the controller are connected (`ros2 launch`
     # has no step to call sim/start; `rlg launch` calls it itself, with autostart off).
-    NodeSpec("sim_plant", "rlg_nodes.sim_plant", parameters={"autostart_wait_s": 30.0}),
+    NodeSpec("sim_plant", "rlg_nodes.sim_plant", parameters={"autostart_wait_s": 30.0},
+             params_file_parameter="imu_config_file"),
     NodeSpec("touchdown_detector", "rlg_nodes.touchdown_detector", use_sim_time=True),
     NodeSpec("level_controller", "rlg_nodes.level_controller", use_sim_time=True),
 )
@@ -90,6 +97,8 @@ def command(spec: NodeSpec, params_file: Path, extra: list[str] | None = None) -
         args += ["-p", "use_sim_time:=true"]
     for key, value in spec.parameters.items():
         args += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
+    if spec.params_file_parameter is not None:
+        args += ["-p", f"{spec.params_file_parameter}:={Path(params_file).absolute()}"]
     return args + (extra or [])
 
 
@@ -100,7 +109,7 @@ def ros2_launch_nodes(name: str, params_file: str) -> list[dict[str, Any]]:
             "package": "rlg",
             "executable": spec.executable,
             "name": spec.executable,
-            "parameters": [params_file, spec.launch_parameters()],
+            "parameters": [params_file, spec.launch_parameters(params_file)],
             "output": "screen",
         }
         for spec in profile(name)
@@ -121,6 +130,8 @@ def launch_description(name: str) -> Any:
     if name == "sim" and "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ:
         actions.append(SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
     for kwargs in ros2_launch_nodes(name, "__params_file__"):
-        kwargs["parameters"] = [LaunchConfiguration("params_file"), kwargs["parameters"][1]]
+        extra = {k: LaunchConfiguration("params_file") if v == "__params_file__" else v
+                 for k, v in kwargs["parameters"][1].items()}
+        kwargs["parameters"] = [LaunchConfiguration("params_file"), extra]
         actions.append(Node(**kwargs))
     return LaunchDescription(actions)

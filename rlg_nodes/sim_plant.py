@@ -3,7 +3,8 @@
 Publishes what the hardware drivers publish, from rlg_sim's plant:
   - ``imu/data_raw``, ``imu/data``, ``imu/roll``, ``imu/pitch``: through the emulated
     MPU-6050, the real driver and the same Kalman filter (rlg_nodes.sim_imu.SimulatedImu),
-    at ``imu_rate_hz``, sensor-data QoS, frame ``imu_link``;
+    set up from the imu_node section of ``imu_config_file`` (as `rlg sim` sets it up), at its
+    rate (or ``imu_rate_hz``), sensor-data QoS, frame ``imu_link``;
   - ``joint_states`` (sensor_msgs/JointState): positions on the servos' 0.29 degree grid and
     efforts through the AX-18A load register (the emulated load feedback), at
     ``joint_states_rate_hz``;
@@ -62,7 +63,7 @@ from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
 from rlg_nodes.latency import LatencyHistogram
 from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_nodes.sim_imu import SimulatedImu
+from rlg_nodes.sim_imu import SimulatedImu, imu_options_from_config
 from rlg_sim.config import (
     SPECS,
     ConfigError,
@@ -100,8 +101,12 @@ NODE_PARAMS = [
           lo=1.0, hi=1000.0, dynamic=False),
     Param("truth_rate_hz", 200.0, "sim/* ground-truth publish rate (sim time), Hz", lo=1.0,
           hi=1000.0, dynamic=False),
-    Param("imu_rate_hz", 200.0, "IMU sample and publish rate (sim time), Hz", lo=1.0,
-          hi=1000.0, dynamic=False),
+    Param("imu_rate_hz", 0.0, "IMU sample and publish rate (sim time), Hz; 0: the imu_node "
+          "section's rate_hz, as rlg sim", lo=0.0, hi=1000.0, dynamic=False),
+    Param("imu_config_file", "", "parameter file whose imu_node section shapes the simulated "
+          "MPU-6050 and its filter (ranges, DLPF, mounting, noises, rate), as for rlg sim; "
+          "empty: the package's config/prototype.yaml. The sim launch profile passes the file "
+          "it runs", dynamic=False),
     Param("lockstep", False, "after each IMU sample, hold the clock until the joint_commands "
           "built on it arrive (once a controller answers samples): the landing then does not "
           "depend on message latency or machine load", dynamic=False),
@@ -171,6 +176,13 @@ class SimPlant(Node):
                                 lower_rad=lo[i], upper_rad=hi[i])
             for i, name in enumerate(JOINT_NAMES)])
 
+        try:  # the same reading of the same section as rlg sim's
+            self.imu_options = imu_options_from_config(self.p["imu_config_file"] or None)
+        except (OSError, ConfigError) as exc:
+            raise StartupError(f"imu_config_file {self.p['imu_config_file']!r}: {exc}") from exc
+        self.imu_rate_hz = float(self.p["imu_rate_hz"] or self.imu_options.get("rate_hz", 200.0))
+        self.imu_options.pop("rate_hz", None)
+
         self.bus = None
         if self.p["servo_interface"] == "pty":
             self._open_servo_bus()
@@ -229,7 +241,7 @@ class SimPlant(Node):
         self._steps = 0
         rtf = self.p["real_time_factor"]
         self.steps_per_tick = self.p["steps_per_tick"] or max(
-            1, round(self.params.control_rate_hz / self.p["imu_rate_hz"]))
+            1, round(self.params.control_rate_hz / self.imu_rate_hz))
         self.timer = self.create_timer(self._tick_period(rtf), self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -318,7 +330,7 @@ class SimPlant(Node):
         self.q_posture = s.q.copy()
         self._bus_targets = list(self.q_posture.reshape(4))
         self.t0 = self.t
-        self.imu = SimulatedImu(seed=self.p["imu_seed"])
+        self.imu = SimulatedImu(seed=self.p["imu_seed"], **self.imu_options)
         self._next_imu = self.t
         self._next_js = self.t
         self._next_truth = self.t
@@ -471,7 +483,7 @@ class SimPlant(Node):
         if not publish:
             return True
         if self.t + 1e-9 >= self._next_imu:
-            self._next_imu += 1.0 / self.p["imu_rate_hz"]
+            self._next_imu += 1.0 / self.imu_rate_hz
             self._publish_imu(stamp)
         if self.t + 1e-9 >= self._next_js:
             self._next_js += 1.0 / self.p["joint_states_rate_hz"]

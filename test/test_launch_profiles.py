@@ -34,12 +34,17 @@ def test_ros2_launch_nodes_and_rlg_launch_commands_are_the_same_nodes(name, tmp_
     assert [n["executable"] for n in nodes] == [s.executable for s in lp.profile(name)]
     for node, cmd, spec in zip(nodes, commands, lp.profile(name), strict=True):
         assert node["package"] == "rlg" and node["name"] == spec.executable
-        assert node["parameters"] == [str(params), spec.launch_parameters()]
+        assert node["parameters"] == [str(params), spec.launch_parameters(str(params))]
         assert cmd[:3] == [sys.executable, "-m", spec.module]
         assert cmd[cmd.index("--params-file") + 1] == str(params)
         assert ("use_sim_time:=true" in cmd) == spec.use_sim_time
         for key, value in spec.parameters.items():  # the same parameters, both ways
             assert f"{key}:={value}" in cmd
+        if spec.params_file_parameter:  # given the file's path, both ways
+            assert node["parameters"][1][spec.params_file_parameter] == str(params)
+            assert f"{spec.params_file_parameter}:={params}" in cmd
+    if name == "sim":  # sim_plant shapes its IMU from the imu_node section, as rlg sim
+        assert lp.SIM[0].params_file_parameter == "imu_config_file"
     # Every executable is installed by setup.py under that name.
     setup = (REPO / "setup.py").read_text()
     for spec in lp.profile(name):

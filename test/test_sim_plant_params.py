@@ -86,9 +86,41 @@ def test_every_other_parameter_is_read_only(plant):
     node, peer, spin_until = plant
     dynamic = sorted(p.name for p in NODE_PARAMS if p.dynamic)
     assert dynamic == ["command_timeout_s", "real_time_factor"]
+    before = node.get_parameter("imu_rate_hz").value
     result = _set(peer, spin_until, "imu_rate_hz", 100.0)
     assert not result.successful and "read-only" in result.reason
-    assert node.get_parameter("imu_rate_hz").value == 200.0
+    assert node.get_parameter("imu_rate_hz").value == before
     # The model's parameters too: the scenario is built once.
     result = _set(peer, spin_until, "ground.stiffness_n_m", 100.0)
     assert not result.successful
+
+
+def test_the_imu_is_built_from_the_files_imu_node_section(ros_env, monkeypatch, tmp_path):
+    """As rlg sim builds it: chip range and rate from imu_node, not the defaults."""
+    import yaml
+
+    from rlg_sim.config import default_config_path
+
+    config = yaml.safe_load(default_config_path().read_text())
+    config["imu_node"]["ros__parameters"].update(accel_range_g=16, rate_hz=100.0)
+    path = tmp_path / "imu16g.yaml"
+    path.write_text(yaml.safe_dump(config))
+    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = SimPlant(context=ctx, parameter_overrides=[
+            rclpy.parameter.Parameter("imu_config_file", value=str(path)),
+            rclpy.parameter.Parameter("autostart", value=False)])
+        assert node.imu.driver.accel_range_g == 16 and node.imu_rate_hz == 100.0
+        assert node.steps_per_tick == round(node.params.control_rate_hz / 100.0)
+        node.destroy_node()
+        default = SimPlant(context=ctx, parameter_overrides=[
+            rclpy.parameter.Parameter("autostart", value=False)])
+        assert default.imu.driver.accel_range_g == 8 and default.imu_rate_hz == 200.0
+        default.destroy_node()
+        with pytest.raises(Exception, match="imu_config_file"):
+            SimPlant(context=ctx, parameter_overrides=[
+                rclpy.parameter.Parameter("imu_config_file", value=str(tmp_path / "none.yaml"))])
+    finally:
+        rclpy.shutdown(context=ctx)
