@@ -18,10 +18,14 @@ def _next_domain_id() -> int:
     """A ROS_DOMAIN_ID for one test: RLG_TEST_DOMAIN_BASE (default from the pid) + a counter.
 
     Ids stay in 1..100 (Fast-DDS port range on Linux); parallel runs on the same machine
-    should set RLG_TEST_DOMAIN_BASE to different values.
+    should set RLG_TEST_DOMAIN_BASE to different values. Under pytest-xdist each worker
+    counts within its own share of the range, so two workers never meet on one domain.
     """
     base = int(os.environ.get("RLG_TEST_DOMAIN_BASE", 1 + os.getpid() % 60))
-    return 1 + (base - 1 + next(_domain_counter)) % 100
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").lstrip("gw") or 0)
+    share = 100 // max(workers, 1)
+    return 1 + worker * share + (base - 1 + next(_domain_counter)) % share
 
 
 @pytest.fixture
