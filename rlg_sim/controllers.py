@@ -189,22 +189,10 @@ def _pid_update(tau_i, qd_ref, q_ref_prev, q_ref, q, tau_applied, ki, tmax, dt,
 
 
 @njit(cache=True)
-def _level_update(roll, active, integral, y_inc, error, clamped,
-                  kp, ki, limit, dt):  # pragma: no cover
-    e = np.where(active, roll, 0.0)
-    trial = integral + e * dt
-    raw = kp * e + ki * trial
-    clamped[:] = np.abs(raw) > limit
-    # Anti-windup: keep the integral where it was while the output is saturated.
-    integral[:] = np.where(clamped, integral, trial)
-    y_inc[:] = np.minimum(np.maximum(raw, -limit), limit) * active
-    error[:] = e
-
-
-@njit(cache=True)
 def _level_update_law(roll, rate, load, active, integral, y_inc, error, clamped,
                       kp, ki, kr, kl, limit, dt):  # pragma: no cover
-    """_level_update with per-entry gains and the rate and load terms (zero for the PI)."""
+    """The level law in place, per entry: PI on the roll plus the rate and load terms (zero
+    gains for the plain PI); the integral holds while the output is clamped (anti-windup)."""
     e = np.where(active, roll, 0.0)
     trial = integral + e * dt
     raw = kp * e + ki * trial + kr * np.where(active, rate, 0.0) + kl * np.where(active, load, 0.0)

@@ -226,15 +226,6 @@ class Plant:
         rate[:, 0] = s.roll_rate
         return force, rate
 
-    def energy(self) -> NDArray:
-        """Mechanical energy [J] of the base (translation, rotation, height), shape (B,)."""
-        s, base = self.state, self.params.base
-        return (
-            0.5 * base.mass * np.abs(s.vel) ** 2
-            + 0.5 * base.inertia * s.roll_rate**2
-            + base.mass * self.params.leg.g * s.pos.imag
-        )
-
 
 # -- compiled kernels (numba): the same vectorised array code, without numpy's per-call cost --
 @njit(cache=True)

@@ -131,23 +131,6 @@ class Terrain:
         """Local ground angle [rad] under each foot, counter-clockwise from +x, shape (B, 2)."""
         return np.angle(self.to_world)
 
-    def ground_coordinates(self, p: NDArray, v: NDArray, t: float = 0.0) -> tuple[NDArray, NDArray]:
-        """Foot position and velocity (complex, world) in ground coordinates (eq. 19-20).
-
-        Returns w and vw with w.real the tangential coordinate x_t, w.imag the signed normal
-        distance y_n (negative: penetration), vw the same for the velocity relative to the
-        ground (a moving deck's own velocity taken out).
-        """
-        if not (self.has_deck or self.has_rough):
-            w = (p - 1j * self.line_height(p.real)) * self.to_ground
-            return w, v * self.to_ground
-        w, vw, _ = ground_frame(
-            np.asarray(p, dtype=complex), np.asarray(v, dtype=complex), float(t),
-            self.line_height(p.real), self.to_ground, self.to_world, self.has_rough,
-            self.rough_amp, self.rough_k, self.rough_phase, self.has_deck, self.deck_roll_amp,
-            self.deck_roll_omega, self.deck_heave_amp, self.deck_heave_omega, self.deck_depth)
-        return w, vw
-
 
 @njit(cache=True)
 def ground_frame(foot_pos, foot_vel, t, line, to_ground, to_world, has_rough, rough_amp,

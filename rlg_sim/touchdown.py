@@ -35,11 +35,6 @@ class TouchdownDetector:
         self.batch = batch
         self.rearm()
 
-    @property
-    def all_touched(self) -> bool:
-        """Every batch entry has latched its touchdown."""
-        return bool(self.touchdown.all())
-
     def rearm(self) -> None:
         """Forget contacts and the baseline: ready for the next landing."""
         b = self.batch
