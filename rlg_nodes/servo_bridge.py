@@ -17,6 +17,12 @@ The cycle runs on a timer at rate_hz in the node's single-threaded executor; the
 services and the command callback never run at the same time. A cycle costs about one
 transaction per servo plus a broadcast; missing servos are probed at most once a cycle
 (see rlg_nodes.drivers.dynamixel_bus), so one cycle stays bounded.
+
+Clocks: the cycle timer, the joint_states stamps and the safety timers (command watchdog,
+tracking timeout) run on the node's clock, which is the simulation's with use_sim_time (the
+servos of sim_plant move in sim time, however fast the machine runs it) and otherwise the
+monotonic wall clock. The bus's own timers (comm fault, reopen, the SDK's reply timeout)
+are about the wire and always run on the monotonic wall clock.
 """
 
 from __future__ import annotations
@@ -144,7 +150,7 @@ class ServoBridge(Node):
         self.sup = Supervisor(self.joints, SafetyConfig(
             p["command_timeout_s"], p["tracking_tolerance_rad"], p["tracking_timeout_s"],
             p["fault_action"]))
-        self.bus = DynamixelBus(cfg, clock=time.monotonic)
+        self.bus = DynamixelBus(cfg, clock=time.monotonic)  # the wire's time, never sim time
         self._last_readings: list = []
         self._needs_reinit = False
         self._torque_on_bus = False
@@ -189,13 +195,20 @@ class ServoBridge(Node):
         for line in report.lines():
             log.info("  " + line)
         self.bus.mark_start()
-        self._read_and_update(time.monotonic())
+        self._read_and_update(self._now())
         if self.p["torque_on_start"]:
             why = self._enable(True)
             if why:
                 self.bus.close()
                 raise StartupError(f"cannot enable torque: {why}")
             log.info("torque on, holding the present positions")
+
+    def _now(self) -> float:
+        """Time [s] of the safety logic: sim time when the node is on it, else monotonic."""
+        clock = self.get_clock()
+        if clock.ros_time_is_active:
+            return clock.now().nanoseconds * 1e-9
+        return time.monotonic()
 
     def _on_change(self, update: dict[str, Any]) -> str | None:
         cfg = self.sup.config
@@ -214,7 +227,7 @@ class ServoBridge(Node):
 
     def _enable(self, on: bool) -> str | None:
         """Torque on (holding present positions) or off; returns why it failed, or None."""
-        now = time.monotonic()
+        now = self._now()
         why = self.sup.set_torque(on, now)
         if why:
             return why
@@ -258,11 +271,11 @@ class ServoBridge(Node):
                 return response
         if not self.sup.torque_enabled or fault.kind == "overload":
             self.bus.rearm()  # clears the servo's latched overload / alarm shutdown
-        now = time.monotonic()
+        now = self._now()
         self._read_and_update(now)
         errors = [r.errors for r in self._last_readings]
         comm = [self.joints.names[self.bus.config.servo_ids.index(i)]
-                for i in self.bus.comm_fault(now)]
+                for i in self.bus.comm_fault()]
         why = self.sup.clear_fault(errors, comm, now)
         response.success = why is None
         response.message = why or (f"cleared {fault.kind} fault; torque is "
@@ -287,7 +300,7 @@ class ServoBridge(Node):
 
     def _on_command(self, msg: JointState) -> None:
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
-                                   time.monotonic())
+                                   self._now())
         if not outcome.accepted:
             self.warn.warning("refused", f"joint_commands refused: {outcome.reason}")
         elif outcome.clamped:
@@ -298,18 +311,20 @@ class ServoBridge(Node):
     # -- cycle ---------------------------------------------------------------------------------
 
     def _read_and_update(self, now: float):
+        """Read the servos and feed the supervisor (now: its clock, see _now)."""
         readings = self.bus.read_feedback()
         self._last_readings = readings
         positions = []
         for cal, r in zip(self.joints.joints, readings, strict=True):
             positions.append(cal.joint_from_servo(r.feedback.position_rad) if r.ok else None)
         comm = [self.joints.names[self.bus.config.servo_ids.index(i)]
-                for i in self.bus.comm_fault(now)]
+                for i in self.bus.comm_fault()]
         fault = self.sup.update(positions, [r.errors for r in readings], now, comm)
         return readings, fault
 
     def _cycle(self) -> None:
-        start = time.monotonic()
+        start = self._now()  # cycle rate and diagnostics period: on the timer's clock
+        wall_start = time.monotonic()
         self._cycle_starts.append(start)
         log = self.get_logger()
         if self.bus.service():
@@ -329,7 +344,7 @@ class ServoBridge(Node):
             self.bus.write_goals({i: g[0] for i, g in goals.items()},
                                  {i: g[1] for i, g in goals.items()})
         self._publish_states(readings)
-        self._cycle_durations.append(time.monotonic() - start)
+        self._cycle_durations.append(time.monotonic() - wall_start)
         if start - self._last_diag >= 1.0 / self.p["diagnostics_rate_hz"]:
             self._last_diag = start
             self._publish_diagnostics(readings)
@@ -350,7 +365,7 @@ class ServoBridge(Node):
     def achieved_rate_hz(self) -> float:
         """Cycles per second over the last second of cycles."""
         starts = [s for s in self._cycle_starts if s >= self._cycle_starts[-1] - 1.0]
-        if len(starts) < 2:
+        if len(starts) < 2 or starts[-1] <= starts[0]:  # (sim time may stand still)
             return 0.0
         return (len(starts) - 1) / (starts[-1] - starts[0])
 

@@ -1,6 +1,18 @@
-"""The AX-18A emulator, driven by the real dynamixel_sdk over its pseudo-terminal."""
+"""The AX-18A emulator, driven by the real dynamixel_sdk over its pseudo-terminal.
+
+Most tests talk through ``emu.served_port()``: each write returns once the emulator has
+handled it and its replies are readable, so what the SDK sees depends on the servos' state
+alone, not on how fast a thread gets scheduled (the SDK gives up on a reply after 34 ms of
+wall time). Their emulator runs on the stepped clock: servos move only when the test advances
+it. The serving thread and the realtime clock have tests of their own.
+"""
 
 import math
+import os
+import select
+import signal
+import subprocess
+import sys
 import time
 
 import dynamixel_sdk as sdk
@@ -9,7 +21,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rlg_nodes.drivers import ax18_table as t
+from rlg_nodes.emulators import ax18
 from rlg_nodes.emulators.ax18 import (
+    INST_PING,
     INST_READ,
     INST_SYNC_WRITE,
     PacketParser,
@@ -20,14 +34,14 @@ from rlg_nodes.emulators.ax18 import (
 
 @pytest.fixture
 def emu():
-    e = ServoBusEmulator((1, 2, 3)).start()
+    e = ServoBusEmulator((1, 2, 3), clock="stepped")
     yield e
     e.close()
 
 
 @pytest.fixture
 def port(emu):
-    p = sdk.PortHandler(emu.port)
+    p = emu.served_port()
     assert p.openPort()
     yield p
     p.closePort()
@@ -36,13 +50,17 @@ def port(emu):
 ph = sdk.PacketHandler(1.0)
 
 
-def wait_for(cond, timeout=2.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
+class WallClockJump:
+    """Stands in for the emulator module's `time`: monotonic() reads `offset` seconds late."""
+
+    def __init__(self) -> None:
+        self.offset = 0.0
+
+    def monotonic(self) -> float:
+        return time.monotonic() + self.offset
+
+    def sleep(self, seconds: float) -> None:
+        time.sleep(seconds)
 
 
 # -- parser -----------------------------------------------------------------------------------
@@ -80,9 +98,12 @@ def test_parser_flags_a_bad_checksum():
 
 # -- protocol through the SDK -------------------------------------------------------------
 
-def test_ping_reads_the_model_number_and_missing_ids_time_out(port):
+def test_ping_reads_the_model_number_and_missing_ids_time_out(emu, port):
     assert ph.ping(port, 2) == (18, sdk.COMM_SUCCESS, 0)
+    packets, replies = emu.stats.packets, emu.stats.replies
     assert ph.ping(port, 9)[1] == sdk.COMM_RX_TIMEOUT
+    assert emu.stats.packets == packets + 1, "the emulator received the ping ..."
+    assert emu.stats.replies == replies, "... and did not answer it"
 
 
 def test_read_of_address_0_returns_the_factory_table(emu, port):
@@ -113,10 +134,13 @@ def test_angle_limit_error_clamps_the_goal(emu, port):
 
 
 def test_broadcast_gets_no_reply(emu, port):
-    before = emu.stats.replies
+    packets, replies = emu.stats.packets, emu.stats.replies
     assert ph.write1ByteTxRx(port, t.BROADCAST_ID, 25, 1)[0] == sdk.COMM_SUCCESS
-    assert wait_for(lambda: all(emu.register(i, "led") == 1 for i in (1, 2, 3)))
-    assert emu.stats.replies == before
+    # handled (the served port returns after that, with any reply readable) ...
+    assert emu.stats.packets == packets + 1
+    assert all(emu.register(i, "led") == 1 for i in (1, 2, 3))
+    # ... and not answered
+    assert emu.stats.replies == replies
     assert port.getBytesAvailable() == 0
 
 
@@ -147,7 +171,7 @@ def test_sync_write_moves_several_servos_in_one_packet(emu, port):
     for i, (goal, speed) in {1: (600, 100), 3: (400, 0)}.items():
         assert group.addParam(i, [goal & 0xFF, goal >> 8, speed & 0xFF, speed >> 8])
     assert group.txPacket() == sdk.COMM_SUCCESS
-    assert wait_for(lambda: emu.register(3, "goal_position") == 400)
+    assert emu.register(3, "goal_position") == 400
     assert emu.register(1, "goal_position") == 600 and emu.register(1, "moving_speed") == 100
     assert emu.register(2, "goal_position") == 512, "not in the packet: unchanged"
     (packet,) = emu.sync_writes()
@@ -167,34 +191,44 @@ def test_status_return_level_and_eeprom_survives_power_cycle(emu, port):
 
 def test_first_order_motion_honours_the_speed_limit(emu, port):
     slow = t.rad_s_to_speed(1.0)
+    limit = t.speed_to_rad_s(slow)  # 86 units = 0.9997 rad/s
     ph.write2ByteTxRx(port, 1, 32, slow)
     ph.write1ByteTxRx(port, 1, 24, 1)
     goal = t.rad_to_ticks(0.5)
     ph.write2ByteTxRx(port, 1, 30, goal)
-    time.sleep(0.2)
+    emu.advance(0.2)
     pos, _, _ = ph.read2ByteTxRx(port, 1, 36)
-    assert 0.05 < t.ticks_to_rad(pos) < 0.4, "moving at about 1 rad/s"
+    # 0.2 s at the limit (the first-order step would be faster this far from the goal),
+    # read on the tick grid
+    assert t.ticks_to_rad(pos) == pytest.approx(0.2 * limit, abs=t.RAD_PER_TICK)
     speed, _, _ = ph.read2ByteTxRx(port, 1, 38)
-    assert t.speed_to_rad_s(speed) == pytest.approx(1.0, rel=0.1)
+    assert t.speed_to_rad_s(speed) == pytest.approx(limit, abs=t.RAD_S_PER_SPEED_UNIT)
     assert ph.read1ByteTxRx(port, 1, 46)[0] == 1, "moving flag"
-    assert wait_for(lambda: ph.read2ByteTxRx(port, 1, 36)[0] == goal, 2.0)
+    emu.advance(0.5)  # 0.3 rad to go at the limit, then the first-order tail (tau 30 ms)
+    assert ph.read2ByteTxRx(port, 1, 36)[0] == goal
+    assert ph.read1ByteTxRx(port, 1, 46)[0] == 0, "arrived: not moving"
 
 
 def test_torque_off_servo_does_not_move(emu, port):
     ph.write2ByteTxRx(port, 2, 30, 700)
-    time.sleep(0.1)
+    emu.advance(0.5)
     assert ph.read2ByteTxRx(port, 2, 36)[0] == 512
+    # the same half second with torque on covers the 188 ticks (1 rad at up to 10 rad/s)
+    ph.write1ByteTxRx(port, 2, 24, 1)
+    ph.write2ByteTxRx(port, 2, 30, 700)
+    emu.advance(0.5)
+    assert ph.read2ByteTxRx(port, 2, 36)[0] == 700
 
 
 def test_load_reflects_external_torque(emu, port):
     ph.write1ByteTxRx(port, 1, 24, 1)
     ph.write2ByteTxRx(port, 1, 30, 512)
     emu.set_external_torque(1, -0.6)  # pushes CW: the motor holds CCW (positive)
-    time.sleep(0.05)
+    emu.advance(0.005)  # one step of the model: the motor answers the torque at once
     load, _, _ = ph.read2ByteTxRx(port, 1, 40)
     assert t.load_to_nm(load) == pytest.approx(0.6, abs=0.01)
     emu.set_external_torque(1, 0.9)
-    time.sleep(0.05)
+    emu.advance(0.005)
     assert t.load_to_nm(ph.read2ByteTxRx(port, 1, 40)[0]) == pytest.approx(-0.9, abs=0.01)
     assert ph.read2ByteTxRx(port, 1, 36)[0] == 512, "held in place below the torque limit"
 
@@ -205,7 +239,11 @@ def test_overload_back_drives_and_shuts_down_until_rearmed(emu, port):
     ph.write2ByteTxRx(port, 3, 30, 512)
     emu.set_external_torque(3, 1.0)
     overload = t.ERROR_MASK["overload"]
-    assert wait_for(lambda: ph.read1ByteTxRx(port, 3, 24)[2] & overload, 1.0)
+    delay = emu.servo(3).model.overload_delay_s
+    emu.advance(delay - 0.05)
+    assert not ph.read1ByteTxRx(port, 3, 24)[2] & overload, "saturated, not for long enough"
+    emu.advance(0.1)
+    assert ph.read1ByteTxRx(port, 3, 24)[2] & overload
     assert ph.read2ByteTxRx(port, 3, 36)[0] > 512, "pushed CCW by the excess torque"
     assert ph.read2ByteTxRx(port, 3, 34)[0] == 0, "alarm shutdown zeroes the torque limit"
     emu.set_external_torque(3, 0.0)
@@ -219,7 +257,7 @@ def test_condition_bits_voltage_and_heat(emu, port):
     emu.set_temperature(2, 80)
     ph.write1ByteTxRx(port, 2, 24, 1)
     assert ph.ping(port, 2)[2] & t.ERROR_MASK["overheating"]
-    assert wait_for(lambda: emu.register(2, "torque_limit") == 0), "alarm shutdown on heat"
+    assert emu.register(2, "torque_limit") == 0, "alarm shutdown on heat (checked per packet)"
 
 
 @pytest.mark.parametrize("bit", t.ERROR_BITS, ids=lambda b: b.name)
@@ -232,9 +270,11 @@ def test_injected_error_bits_reach_the_sdk(emu, port, bit):
 def test_drop_corrupt_and_hang_up(emu, port):
     emu.drop_servo(2)
     assert ph.read2ByteTxRx(port, 2, 36)[1] == sdk.COMM_RX_TIMEOUT
+    assert emu.stats.dropped == 1, "received, and not answered because dropped"
     emu.drop_servo(2, False)
     emu.set_corrupt_fraction(1.0)
     assert ph.read2ByteTxRx(port, 2, 36)[1] == sdk.COMM_RX_CORRUPT
+    assert emu.stats.corrupted == 1
     emu.set_corrupt_fraction(0.0)
     assert ph.read2ByteTxRx(port, 2, 36)[1] == sdk.COMM_SUCCESS
     emu.hang_up()
@@ -246,20 +286,37 @@ def test_drop_corrupt_and_hang_up(emu, port):
 
 def test_link_follows_reconnect(tmp_path):
     link = tmp_path / "ttyDXL"
-    with ServoBusEmulator((1,), link_path=link) as e:
-        first = e.device
+    with ServoBusEmulator((1,), link_path=link) as e:  # the serving thread answers
+        assert os.readlink(link) == e.device
         e.hang_up()
+        assert not os.path.lexists(link), "unplugged: the link goes, as udev removes it"
         e.reconnect()
-        assert link.resolve() != first or e.device == first
-        p = sdk.PortHandler(str(link))
+        assert os.readlink(link) == e.device
+        p = e.served_port(link)  # with the thread serving, it waits for the thread's answer
         assert p.openPort() and ph.ping(p, 1)[0] == 18
         p.closePort()
-    assert not link.exists()
+    assert not os.path.lexists(link)
 
 
-def test_plant_owns_the_motion():
-    with ServoBusEmulator((1, 2), clock="stepped") as e:
-        p = sdk.PortHandler(e.port)
+def test_realtime_clock_moves_the_servos_by_wall_time(monkeypatch):
+    wall = WallClockJump()
+    monkeypatch.setattr(ax18, "time", wall)
+    with ServoBusEmulator((1,)) as e:  # realtime clock, serving thread
+        p = e.served_port()
+        assert p.openPort()
+        goal = t.rad_to_ticks(0.4)
+        assert ph.write1ByteTxRx(p, 1, 24, 1) == (sdk.COMM_SUCCESS, 0)
+        assert ph.write2ByteTxRx(p, 1, 30, goal) == (sdk.COMM_SUCCESS, 0)
+        wall.offset += 10.0  # ten seconds pass on the emulator's wall clock: it gets there
+        assert ph.read2ByteTxRx(p, 1, 36) == (goal, sdk.COMM_SUCCESS, 0)
+        p.closePort()
+
+
+def test_plant_owns_the_motion(monkeypatch):
+    wall = WallClockJump()
+    monkeypatch.setattr(ax18, "time", wall)
+    with ServoBusEmulator((1, 2), clock="stepped") as e:  # stepped clock, serving thread
+        p = e.served_port()
         p.openPort()
         ph.write1ByteTxRx(p, 1, 24, 1)
         ph.write2ByteTxRx(p, 1, 30, t.rad_to_ticks(0.4))
@@ -267,9 +324,9 @@ def test_plant_owns_the_motion():
         assert cmd.torque_enabled and cmd.goal_rad == pytest.approx(0.4, abs=t.RAD_PER_TICK)
         assert cmd.speed_limit_rad_s == math.inf
         assert cmd.torque_limit_nm == pytest.approx(983 / 1023 * t.STALL_TORQUE_NM)
-        time.sleep(0.05)
+        wall.offset += 10.0  # the ten seconds that move a realtime servo (test above) ...
         assert ph.read2ByteTxRx(p, 1, 36)[0] == 512, "stepped clock: nothing moves by itself"
-        e.advance(0.5)
+        e.advance(0.5)  # ... and half a second of the plant's steps does
         assert ph.read2ByteTxRx(p, 1, 36)[0] == t.rad_to_ticks(0.4)
         e.use_external_motion(True, [2])
         e.set_present_state(2, -0.3, 0.5, 0.25)
@@ -283,34 +340,62 @@ def test_plant_owns_the_motion():
 
 def test_sync_write_to_absent_or_malformed_is_ignored(emu, port):
     port.is_using = True
-    raw = instruction_packet(t.BROADCAST_ID, INST_SYNC_WRITE, [30, 2, 9, 0, 1, 1, 44])
-    port.writePort(raw)
+    absent = instruction_packet(t.BROADCAST_ID, INST_SYNC_WRITE, [30, 2, 9, 0, 1])
+    malformed = instruction_packet(t.BROADCAST_ID, INST_SYNC_WRITE, [30, 2, 9, 0, 1, 1, 44])
+    port.writePort(absent + malformed)
     port.is_using = False
-    time.sleep(0.02)
+    assert len(emu.sync_writes()) == 2, "both received and handled"
     assert all(emu.register(i, "goal_position") == 512 for i in (1, 2, 3))
 
 
-def test_emulate_servos_command_serves_until_sigint(tmp_path):
-    import signal
-    import subprocess
-    import sys
+def read_line(proc: subprocess.Popen, timeout_s: float) -> str:
+    """The first line the process prints, waiting at most timeout_s (readline would block)."""
+    fd, line = proc.stdout.fileno(), b""
+    deadline = time.monotonic() + timeout_s
+    while not line.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            break
+        byte = os.read(fd, 1)  # byte by byte: nothing past the line is taken from the pipe
+        if not byte:
+            break  # it exited
+        line += byte
+    return line.decode()
 
+
+def test_emulate_servos_command_serves_until_sigint(tmp_path):
     link = tmp_path / "ttyDXL"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rlg_nodes.commands.emulate_servos", "--ids", "5", "6",
-         "--return-delay-us", "20", "--link", str(link)],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    log = tmp_path / "emulate-servos.log"
+    with log.open("w") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "rlg_nodes.commands.emulate_servos", "--ids", "5", "6",
+             "--return-delay-us", "20", "--link", str(link)],
+            stdout=subprocess.PIPE, stderr=err)
     try:
-        assert proc.stdout.readline().strip() == str(link)
+        # printed once it serves; start-up on a loaded machine may take seconds
+        assert read_line(proc, 60.0).strip() == str(link), log.read_text()
         p = sdk.PortHandler(str(link))
         assert p.openPort()
-        assert ph.ping(p, 6)[0] == 18 and ph.ping(p, 1)[1] == sdk.COMM_RX_TIMEOUT
-        assert ph.read1ByteTxRx(p, 5, 5)[0] == 10, "return delay register = 20 us / 2 us"
+        # Another process answers, at the pace the machine allows: the SDK's transactions
+        # would give up after 34 ms. Send the packets, then let the SDK's parser wait for
+        # each status with a generous deadline. The emulator answers in order, so the first
+        # status being id 6's shows that id 1 said nothing.
+        p.writePort(instruction_packet(1, INST_PING) + instruction_packet(6, INST_READ, [0, 2])
+                    + instruction_packet(5, INST_READ, [5, 1]))
+        replies = []
+        for _ in range(2):
+            p.setPacketTimeoutMillis(60_000)
+            rx, result = ph.rxPacket(p)
+            assert result == sdk.COMM_SUCCESS, ph.getTxRxResult(result)
+            replies.append((rx[2], rx[4], list(rx[5:-1])))
+        assert replies[0] == (6, 0, [18, 0]), "model number 18 at id 6, and nothing from id 1"
+        assert replies[1] == (5, 0, [10]), "return delay register = 20 us / 2 us"
         p.closePort()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(5) == 0
+        assert proc.wait(60) == 0, log.read_text()
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert not link.exists()
+        proc.stdout.close()
+    assert not os.path.lexists(link)

@@ -1,6 +1,10 @@
-"""DynamixelBus through the real dynamixel_sdk against the emulated servos."""
+"""DynamixelBus through the real dynamixel_sdk against the emulated servos.
 
-import time
+The emulator serves each write before the SDK reads (``served_port``) on its stepped clock,
+and the bus runs on a clock the test sets: what the bus decides depends on the servos and on
+that clock, not on how the machine schedules threads. The SDK's own reply timeout (wall time)
+is only reached where a servo does not answer at all. Speeds are in bench/bench_dynamixel_bus.py.
+"""
 
 import dynamixel_sdk as sdk
 import dynamixel_sdk.port_handler as sdk_port
@@ -21,13 +25,24 @@ IDS = (1, 2, 3, 4)
 
 @pytest.fixture
 def emu(tmp_path):
-    e = ServoBusEmulator(IDS, link_path=tmp_path / "ttyDXL").start()
+    e = ServoBusEmulator(IDS, link_path=tmp_path / "ttyDXL", clock="stepped")
     yield e
     e.close()
 
 
-def make_bus(emu, **kw):
-    bus = DynamixelBus(BusConfig(port=emu.port, servo_ids=IDS, **kw))
+class Clock:
+    """The bus's clock, set by the test [s]."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def make_bus(emu, clock=None, port_factory=None, **kw):
+    bus = DynamixelBus(BusConfig(port=emu.port, servo_ids=IDS, **kw), clock=clock or Clock(),
+                       port_factory=port_factory or emu.served_port)
     bus.open()
     return bus
 
@@ -93,7 +108,7 @@ def test_feedback_converted_to_si(emu, bus):
     bus.set_torque(True, [3])
     emu.set_external_torque(3, 0.44)  # pushed CCW: the motor holds CW (negative)
     emu.servo(4).voltage_v = 11.1
-    time.sleep(0.05)
+    emu.advance(0.005)  # one step of the model: the motor takes up the torque
     r = bus.read_feedback()
     assert [x.servo_id for x in r] == list(IDS) and all(x.ok and x.errors == () for x in r)
     assert r[0].feedback.position_rad == pytest.approx(0.5, abs=t.RAD_PER_TICK)
@@ -106,7 +121,6 @@ def test_sync_write_content(emu, bus):
     bus.set_torque(True)
     assert bus.write_goals({1: 600, 2: 400, 3: 512, 4: 1023}) == sdk.COMM_SUCCESS
     assert bus.write_goals({1: 100, 4: 0}, {1: 50, 4: 0}) == sdk.COMM_SUCCESS
-    time.sleep(0.02)
     first, second = emu.sync_writes()
     assert first.params == bytes([30, 2, 1, 88, 2, 2, 144, 1, 3, 0, 2, 4, 255, 3])
     assert second.params == bytes([30, 4, 1, 100, 0, 50, 0, 4, 0, 0, 0, 0])
@@ -127,25 +141,36 @@ def test_every_error_bit_decoded_from_status(emu, bus):
 
 
 def test_missing_servo_counted_then_only_probed_then_fault(emu):
-    bus = make_bus(emu, fault_after_s=0.15, probe_interval_s=0.1, retries=1, offline_after=2)
+    # times in binary fractions of a second: the clock's sums and differences are exact
+    clock = Clock()
+    bus = make_bus(emu, clock, fault_after_s=0.25, probe_interval_s=0.125, retries=1,
+                   offline_after=2)
     bus.mark_start()
     emu.drop_servo(3)
     r = bus.read_feedback()
     assert [x.ok for x in r] == [True, True, False, True] and not r[2].skipped
     assert bus.comm[3].failures == 2, "one retry"
+    assert emu.stats.dropped == 2, "both attempts reached the bus"
     assert not bus.read_feedback()[2].skipped and bus.comm[3].missed == 2
     r = bus.read_feedback()[2]
     assert r.skipped and bus.comm[3].transactions == 4, "offline: not read every cycle"
-    time.sleep(0.1)
+    clock.now = 0.125 - 2 ** -10
+    assert bus.read_feedback()[2].skipped, "not yet probe_interval_s since the last try"
+    clock.now = 0.125
     assert not bus.read_feedback()[2].skipped, "probed after probe_interval_s"
     assert bus.comm[3].transactions == 5, "a probe has no retry"
-    time.sleep(0.1)
+    assert bus.read_feedback()[2].skipped, "the next probe is probe_interval_s later"
+    assert bus.comm_fault() == [], "fault_after_s since the start has not passed"
+    clock.now = 0.25
+    assert bus.comm_fault() == [], "a fault after more than fault_after_s"
+    clock.now = 0.25 + 2 ** -10
     assert bus.comm_fault() == [3]
     assert bus.comm[3].results["timeout"] == 5 and bus.comm[1].failures == 0
     emu.drop_servo(3, False)
-    time.sleep(0.1)
+    clock.now = 0.5
     bus.read_feedback()
     assert bus.comm_fault() == [] and bus.comm[3].consecutive_failures == 0
+    assert bus.comm[3].last_ok_s == 0.5
     bus.close()
 
 
@@ -161,18 +186,23 @@ def test_corrupt_packets_counted_and_retried(emu):
 
 
 def test_hang_up_is_survived_and_the_port_reopened(emu):
-    bus = make_bus(emu, reopen_interval_s=0.05, fault_after_s=0.05)
+    clock = Clock()
+    bus = make_bus(emu, clock, reopen_interval_s=0.5, fault_after_s=0.25)
     bus.mark_start()
     emu.hang_up()
     r = bus.read_feedback()  # raises inside the SDK: caught
     assert bus.port_lost and all(not x.ok for x in r)
     assert r[0].result == COMM_PORT_LOST and bus.write_goals({1: 512}) == COMM_PORT_LOST
-    time.sleep(0.06)
+    clock.now = 0.25
+    assert not bus.service() and bus.last_open_error == "", "reopen_interval_s not yet over"
+    clock.now = 0.5
     assert not bus.service(), "the device is still gone"
     assert "No such file" in bus.last_open_error or "could not open" in bus.last_open_error
     assert bus.comm_fault() == list(IDS)
     emu.reconnect()
-    time.sleep(0.06)
+    clock.now = 0.75
+    assert not bus.service(), "reopen_interval_s after the last try: not yet"
+    clock.now = 1.0
     assert bus.service() and bus.reopen_count == 1
     assert all(x.ok for x in bus.read_feedback())
     assert bus.comm_fault() == []
@@ -189,19 +219,31 @@ def test_port_busy_state_is_cleared_by_reopening(emu):
 
 
 def test_latency_timer_sets_the_sdk_timeout(emu):
+    timeouts = []  # the reply timeout [ms] the SDK set for each transaction
+
+    def recording_port(path):
+        port = emu.served_port(path)
+        set_timeout = port.setPacketTimeout
+
+        def record(packet_length):
+            set_timeout(packet_length)
+            timeouts.append(port.packet_timeout)
+        port.setPacketTimeout = record
+        return port
+
     saved = sdk_port.LATENCY_TIMER
     try:
-        bus = make_bus(emu, latency_timer_ms=4)
+        bus = make_bus(emu, port_factory=recording_port, latency_timer_ms=4)
         assert sdk_port.LATENCY_TIMER == 4
         emu.drop_servo(1)
-        start = time.monotonic()
         bus.read_register(1, "present_position")
         assert bus.comm[1].results["timeout"] == 2
-        elapsed = time.monotonic() - start
         bus.close()
     finally:
         sdk_port.LATENCY_TIMER = saved
-    assert elapsed < 2 * (2 * 16 + 2) / 1000.0, "two timeouts at 10 ms, not 34 ms each"
+    # a 2-byte READ waits for 8 status bytes (0.01 ms each at 1 Mbps) + 2 L + 2 ms:
+    # 10.08 ms at L = 4, where the factory L = 16 gives 34.08 ms
+    assert timeouts == pytest.approx([8 * 0.01 + 2 * 4 + 2] * 2)
 
 
 def test_sdk_bulk_read_is_broken_on_protocol_1(emu, bus):

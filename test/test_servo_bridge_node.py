@@ -1,4 +1,10 @@
-"""servo_bridge as a separate process against the emulated servos (real SDK on a pty)."""
+"""servo_bridge as a separate process against the emulated servos (real SDK on a pty).
+
+The bridge runs on its own wall clock (its cycle timer, watchdog and fault timers), so the
+tests wait for what it does with a generous deadline (WAIT_S) and assert on the outcome;
+where the outcome depends on where a servo is when the bridge acts, the emulator is on its
+stepped clock and the test moves the servo.
+"""
 
 import math
 import subprocess
@@ -24,6 +30,9 @@ pytestmark = pytest.mark.ros
 REPO = Path(__file__).resolve().parent.parent
 
 IDS = (1, 2, 3, 4)
+#: Deadline [s] for anything the bridge process does: start-up, discovery and a cycle or a
+#: service on a loaded machine can take seconds; a passing test takes what it takes.
+WAIT_S = 60.0
 NAMES = ["left_hip", "left_knee", "right_hip", "right_knee"]
 OFFSETS = [0.2, 0.0, 0.0, 0.0]
 DIRECTIONS = [1, 1, -1, -1]
@@ -53,7 +62,7 @@ class Client:
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
-    def spin_until(self, cond, timeout=5.0) -> bool:
+    def spin_until(self, cond, timeout=WAIT_S) -> bool:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.01)
@@ -74,7 +83,7 @@ class Client:
                          velocity=[float(v) for v in velocities])
         self.pub.publish(msg)
 
-    def call(self, client, request, timeout=5.0):
+    def call(self, client, request, timeout=WAIT_S):
         assert client.wait_for_service(timeout_sec=timeout)
         future = client.call_async(request)
         assert self.spin_until(future.done, timeout)
@@ -91,6 +100,15 @@ class Client:
         if not self.diags:
             return None
         return next(s for s in self.diags[-1].status if s.name == "servo_bridge: bus")
+
+    def bus_values(self) -> dict[str, str]:
+        """Key-values of the latest bridge diagnostics ({} before the first)."""
+        status = self.bus_status()
+        return {v.key: v.value for v in status.values} if status else {}
+
+    def bus_message(self) -> str:
+        status = self.bus_status()
+        return status.message if status else ""
 
     def close(self):
         self.ex.shutdown()
@@ -131,7 +149,7 @@ def client(ros_env):
 def test_commands_and_states_exchanged(emu, ros_env, client):
     proc = start_bridge(ros_env, emu.port, *calibrated("command_timeout_s:=5.0"))
     try:
-        assert client.spin_until(client.ready, 15.0), "no joint_states"
+        assert client.spin_until(client.ready), "no joint_states"
         msg = client.states[-1]
         assert list(msg.name) == NAMES and len(msg.velocity) == len(msg.effort) == 4
         assert client.joint("left_hip") == pytest.approx(-0.2, abs=t.RAD_PER_TICK)
@@ -139,7 +157,7 @@ def test_commands_and_states_exchanged(emu, ros_env, client):
 
         client.command(["left_hip", "right_hip"], [0.3, 0.4])
         assert client.spin_until(lambda: abs(client.joint("right_hip") - 0.4) < 0.01
-                                 and abs(client.joint("left_hip") - 0.3) < 0.01, 6.0)
+                                 and abs(client.joint("left_hip") - 0.3) < 0.01)
         assert emu.register(1, "goal_position") == t.rad_to_ticks(0.5)
         assert emu.register(3, "goal_position") == t.rad_to_ticks(-0.4), "direction -1"
 
@@ -147,20 +165,20 @@ def test_commands_and_states_exchanged(emu, ros_env, client):
         def effort():
             m = next(m for m in reversed(client.states) if "right_hip" in m.name)
             return m.effort[list(m.name).index("right_hip")]
-        assert client.spin_until(lambda: effort() == pytest.approx(0.5, abs=0.01), 6.0)
+        assert client.spin_until(lambda: effort() == pytest.approx(0.5, abs=0.01))
 
         client.command(["left_knee"], [9.0], [2.0])  # clamped to 1.5, speed-limited
         assert client.spin_until(lambda: emu.register(2, "goal_position")
-                                 == t.rad_to_ticks(1.5), 6.0)
+                                 == t.rad_to_ticks(1.5))
         assert emu.register(2, "moving_speed") == t.rad_s_to_speed(2.0)
         before = [emu.register(i, "goal_position") for i in IDS]
         client.command(["left_hip"], [math.nan])
         client.command(["tail"], [0.1])
         client.command(["left_hip", "right_knee"], [0.1])
-        assert client.spin_until(lambda: client.bus_status() is not None and dict(
-            (v.key, v.value) for v in client.bus_status().values)["commands_refused"] == "3")
+        # all three taken in and refused (the count says the bridge has seen them) ...
+        assert client.spin_until(lambda: client.bus_values().get("commands_refused") == "3")
         assert [emu.register(i, "goal_position") for i in IDS] == before, "nothing moved"
-        values = {v.key: v.value for v in client.bus_status().values}
+        values = client.bus_values()
         assert values["commands_clamped"] == "1" and float(values["achieved_rate_hz"]) > 0
         servo_diag = next(s for s in client.diags[-1].status if "left_hip" in s.name)
         keys = {v.key for v in servo_diag.values}
@@ -173,34 +191,59 @@ def test_commands_and_states_exchanged(emu, ros_env, client):
     assert not any(emu.command(i).torque_enabled for i in IDS), f"relax on exit: {out}"
 
 
-def test_watchdog_holds_the_present_position(emu, ros_env, client):
-    proc = start_bridge(ros_env, emu.port, *calibrated("command_timeout_s:=0.3"))
+def test_watchdog_holds_the_present_position(ros_env, client, tmp_path):
+    # Stepped clock: the knee moves only when the test advances it, so where it is when the
+    # watchdog trips does not depend on when the bridge gets to run.
+    emu = ServoBusEmulator(IDS, link_path=tmp_path / "ttyDXL", clock="stepped").start()
+    # and the knee stays short of its setpoint until the test moves it, however long the
+    # bridge takes to read it there: no tracking fault meanwhile (30 s, the largest allowed)
+    proc = start_bridge(ros_env, emu.port, *calibrated("command_timeout_s:=0.3",
+                                                       "tracking_timeout_s:=30.0"))
     try:
-        assert client.spin_until(client.ready, 15.0)
-        client.command(["left_knee"], [1.4], [0.8])  # 1.75 s of travel at 0.8 rad/s
-        assert client.spin_until(lambda: client.joint("left_knee") > 0.2, 6.0)
-        client.spin_for(0.6)  # no more commands: the watchdog trips after 0.3 s
-        held = client.joint("left_knee")
-        assert 0.2 < held < 1.0
-        client.spin_for(0.5)
-        assert client.joint("left_knee") == pytest.approx(held, abs=0.02)
-        assert emu.register(2, "goal_position") == pytest.approx(t.rad_to_ticks(held), abs=3)
-        values = {v.key: v.value for v in client.bus_status().values}
-        assert values["watchdog_holding"] == "True" and values["fault"] == "none"
+        assert client.spin_until(client.ready)
+
+        def commanding(cond) -> bool:
+            """Keep commanding 1.4 rad at 0.8 rad/s (a controller's stream: the watchdog
+            stays quiet, or lets go again) until cond holds."""
+            def step():
+                client.command(["left_knee"], [1.4], [0.8])
+                return cond()
+            return client.spin_until(step)
+
+        assert commanding(lambda: emu.register(2, "goal_position") == t.rad_to_ticks(1.4)
+                          and emu.register(2, "moving_speed") == t.rad_s_to_speed(0.8))
+        emu.advance(0.5)  # half way at 0.8 rad/s: 0.4 rad of the 1.4
+        here = emu.register(2, "present_position")
+        assert t.ticks_to_rad(here) == pytest.approx(0.4, abs=0.01)
+        assert commanding(lambda: client.joint("left_knee") == pytest.approx(
+            t.ticks_to_rad(here), abs=1e-9)), "the bridge has read the knee there"
+        # Commands stop: after command_timeout_s the goal becomes the present position ...
+        assert client.spin_until(lambda: client.bus_values().get("watchdog_holding") == "True"
+                                 and emu.register(2, "goal_position") == here)
+        assert client.bus_values()["fault"] == "none"
+        # ... where the knee stays: a second more at 0.8 rad/s would have taken it 0.8 rad on
+        emu.advance(1.0)
+        assert emu.register(2, "present_position") == here
+        n = len(client.states)
+        assert client.spin_until(lambda: len(client.states) > n + 2)
+        assert client.joint("left_knee") == pytest.approx(t.ticks_to_rad(here), abs=1e-9)
+        assert emu.register(2, "goal_position") == here
     finally:
-        assert stop(proc) == 0, proc.stdout.read()
+        rc = stop(proc)
+        emu.close()
+    assert rc == 0, proc.stdout.read()
 
 
 def test_tracking_and_overload_faults_until_cleared(emu, ros_env, client):
     proc = start_bridge(ros_env, emu.port, *calibrated(
         "command_timeout_s:=5.0", "tracking_timeout_s:=0.3", "tracking_tolerance_rad:=0.05"))
     try:
-        assert client.spin_until(client.ready, 15.0)
+        assert client.spin_until(client.ready)
         emu.use_external_motion(True, [2])  # the knee is stuck: it never reaches its setpoint
         client.command(["left_knee"], [0.5])
         assert client.spin_until(
-            lambda: not any(emu.command(i).torque_enabled for i in IDS), 6.0), "relax: torque off"
-        assert client.spin_until(lambda: "tracking" in client.bus_status().message, 6.0)
+            lambda: not any(emu.command(i).torque_enabled for i in IDS)), "relax: torque off"
+        assert client.spin_until(lambda: "tracking" in client.bus_message())
         assert client.bus_status().level == DiagnosticStatus.ERROR
         assert not client.call(client.torque, SetBool.Request(data=True)).success
         emu.use_external_motion(False, [2])
@@ -210,7 +253,7 @@ def test_tracking_and_overload_faults_until_cleared(emu, ros_env, client):
         assert all(emu.command(i).torque_enabled for i in IDS)
 
         emu.set_error_bits(4, t.ERROR_MASK["overload"])
-        assert client.spin_until(lambda: not emu.command(4).torque_enabled, 6.0)
+        assert client.spin_until(lambda: not emu.command(4).torque_enabled)
         reply = client.call(client.clear, Trigger.Request())
         assert not reply.success and "overload" in reply.message
         emu.set_error_bits(4, 0)
@@ -226,19 +269,17 @@ def test_hang_up_is_a_fault_not_a_crash(emu, ros_env, client):
     proc = start_bridge(ros_env, emu.port, *calibrated(
         "comm_fault_timeout_s:=0.2", "command_timeout_s:=5.0"))
     try:
-        assert client.spin_until(client.ready, 15.0)
+        assert client.spin_until(client.ready)
         emu.hang_up()
-        assert client.spin_until(lambda: client.bus_status() is not None
-                                 and "comm fault" in client.bus_status().message, 6.0)
+        assert client.spin_until(lambda: "comm fault" in client.bus_message())
         assert not client.call(client.clear, Trigger.Request()).success
         emu.reconnect()
-        assert client.spin_until(lambda: {v.key: v.value for v in client.bus_status().values}
-                                 ["port_reopened"] != "0", 6.0)
+        assert client.spin_until(lambda: client.bus_values().get("port_reopened", "0") != "0")
         reply = client.call(client.clear, Trigger.Request())
         assert reply.success, reply.message
         n = len(client.states)
         assert client.spin_until(lambda: len(client.states) > n + 5
-                                 and len(client.states[-1].name) == 4, 6.0)
+                                 and len(client.states[-1].name) == 4)
         assert proc.poll() is None
     finally:
         assert stop(proc) == 0, proc.stdout.read()
@@ -248,7 +289,7 @@ def test_missing_servo_stops_before_torque(emu, ros_env):
     emu.drop_servo(2)
     proc = start_bridge(ros_env, emu.port)
     try:
-        out, _ = proc.communicate(timeout=20)
+        out, _ = proc.communicate(timeout=WAIT_S)
     finally:
         stop(proc)
     assert proc.returncode == 2 and "no reply from servo id 2" in out
@@ -260,12 +301,13 @@ def test_prototype_config_runs(emu, ros_env, client, tmp_path):
     p = cfg["ros__parameters"]
     # the file's servo_bridge section outranks a plain -p: override the port in a second file
     port_file = tmp_path / "port.yaml"
+    # (and its latency timer: the file's 16 ms would undo start_bridge's 50, see there)
     port_file.write_text(yaml.safe_dump({"servo_bridge": {"ros__parameters": {
-        "port": emu.port}}}))
+        "port": emu.port, "latency_timer_ms": 50}}}))
     proc = start_bridge(ros_env, emu.port, params_file=REPO / "config/prototype.yaml",
                         extra_file=port_file)
     try:
-        assert client.spin_until(client.ready, 15.0)
+        assert client.spin_until(client.ready)
         for k, name in enumerate(NAMES):  # servos at their centre: joint = -dir * offset
             expected = -p["directions"][k] * p["zero_offsets_rad"][k]
             assert client.joint(name) == pytest.approx(expected, abs=t.RAD_PER_TICK)
@@ -281,7 +323,7 @@ def test_prototype_config_runs(emu, ros_env, client, tmp_path):
 def test_bad_parameters_stop_start_up_with_the_reason(emu, ros_env, param, words):
     proc = start_bridge(ros_env, emu.port, param)
     try:
-        out, _ = proc.communicate(timeout=20)
+        out, _ = proc.communicate(timeout=WAIT_S)
     finally:
         stop(proc)
     assert proc.returncode == 2 and words in out

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import time
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,9 +30,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 def run(args: argparse.Namespace) -> int:
     from rlg_nodes.emulators.ax18 import ServoBusEmulator
 
+    # SIGINT and SIGTERM (launchers and test harnesses send both) are blocked from here on
+    # and taken by sigwait below: one that comes while the pty is being set up, or while the
+    # path is being printed, waits for the loop instead of skipping the clean-up; the serving
+    # thread inherits the mask, so it is never the thread the kernel picks; and a second
+    # signal cannot interrupt close() halfway (no link left behind).
+    signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
     try:
         emulator = ServoBusEmulator(args.ids, baud=args.baud,
                                     return_delay_us=args.return_delay_us,
@@ -41,24 +49,16 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"rlg emulate-servos: {exc}", file=sys.stderr)
         return 2
-    # SIGTERM ends the loop like Ctrl-C (launchers and test harnesses send both)
-    signal.signal(signal.SIGTERM, _interrupt)
-    emulator.start()
-    print(emulator.port, flush=True)
-    print(f"emulating AX-18A ids {' '.join(map(str, args.ids))} on {emulator.device}; "
-          "Ctrl-C to stop", file=sys.stderr, flush=True)
     try:
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
+        emulator.start()
+        # the path is printed once the servos answer: a reader may use it at once
+        print(emulator.port, flush=True)
+        print(f"emulating AX-18A ids {' '.join(map(str, args.ids))} on {emulator.device}; "
+              "Ctrl-C to stop", file=sys.stderr, flush=True)
+        signal.sigwait(_STOP_SIGNALS)
     finally:
         emulator.close()
     return 0
-
-
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,12 +19,20 @@ Time: ``clock="realtime"`` advances the servos by wall time in the serving threa
 With ``realistic_timing`` a reply is written when its last byte would have arrived on a wire
 at the baud rate: instruction bytes, the servo's return delay, then the status bytes.
 
+Serving: :meth:`ServoBusEmulator.start` answers in a background thread, like hardware, at
+whatever pace the machine allows; the SDK gives up on a reply after its packet timeout
+(2 x LATENCY_TIMER + 2 ms of wall time), so on a loaded machine a late thread looks like a
+missing servo. :meth:`ServoBusEmulator.served_port` is a PortHandler whose every write
+returns only once the emulator has taken in the bytes and its replies are readable: with it
+the SDK's outcome depends on the servos' state alone (a missing reply is a real one).
+
 All angles are in the servo frame (rad, 0 at tick 512, CCW positive), torques in N m.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import random
@@ -49,6 +57,9 @@ KNOWN_INSTRUCTIONS = {
     INST_PING, INST_READ, INST_WRITE, INST_REG_WRITE, INST_ACTION, INST_FACTORY_RESET,
     INST_SYNC_WRITE,
 }
+
+#: Longest step of the motion model [s]; longer advances are split into equal steps.
+_MAX_STEP_S = 0.005
 
 _RANGE = t.ERROR_MASK["range"]
 _ANGLE = t.ERROR_MASK["angle_limit"]
@@ -406,6 +417,8 @@ class Ax18Servo:
 class BusStats:
     packets: int = 0
     replies: int = 0
+    rx_bytes: int = 0  # bytes read from the pty (instruction side)
+    tx_bytes: int = 0  # status bytes written to the pty
     corrupted: int = 0
     checksum_errors: int = 0
     dropped: int = 0  # packets addressed to an offline servo
@@ -418,8 +431,8 @@ class ServoBusEmulator:
     ids: servo ids on the bus; baud: the wire speed for realistic timing [bit/s];
     return_delay_us: written to each servo's EEPROM return delay (None keeps the 500 us default);
     realistic_timing: delay replies by the wire-time model; link_path: a symlink kept pointing
-    at the current pty (survives hang_up/reconnect like a udev by-id link); clock "realtime" or
-    "stepped"; seed: for packet corruption.
+    at the current pty, removed by hang_up and made again by reconnect (as udev does with a
+    /dev/serial/by-id link); clock "realtime" or "stepped"; seed: for packet corruption.
     """
 
     def __init__(
@@ -487,6 +500,12 @@ class ServoBusEmulator:
                 with contextlib.suppress(OSError):
                     os.close(fd)
         self._master = self._slave = None
+        self._unlink()
+
+    def _unlink(self) -> None:
+        if self.link_path:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.link_path)
 
     @property
     def port(self) -> str:
@@ -503,7 +522,8 @@ class ServoBusEmulator:
         return self._master is not None
 
     def hang_up(self) -> None:
-        """Vanish like an unplugged USB adapter: the pty closes, the SDK's next call raises."""
+        """Vanish like an unplugged USB adapter: the pty closes, the SDK's next call raises,
+        and the link goes (its /dev/pts number may be handed to another pty meanwhile)."""
         with self._lock:
             self._close_pty()
 
@@ -527,16 +547,15 @@ class ServoBusEmulator:
     def stop(self) -> None:
         if self._thread is not None:
             self._stop.set()
-            self._thread.join(timeout=2.0)
+            # no timeout: the loop ends within one serve_once (ms); returning while it still
+            # ran would let a later start() run a second serving thread beside it
+            self._thread.join()
             self._thread = None
 
     def close(self) -> None:
         self.stop()
         with self._lock:
             self._close_pty()
-        if self.link_path:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self.link_path)
 
     def __enter__(self) -> ServoBusEmulator:
         return self.start()
@@ -552,28 +571,56 @@ class ServoBusEmulator:
         """Handle the bytes that arrive within timeout_s; returns the packets handled."""
         with self._lock:
             fd = self._master
-            if fd is None:
-                time.sleep(timeout_s)
-                return 0
-            try:
-                ready, _, _ = select.select([fd], [], [], timeout_s)
-                data = os.read(fd, 4096) if ready else b""
-            except OSError:
-                # EIO: no process holds the slave (cannot happen while we keep it open)
-                data = b""
-            now = time.monotonic()
-            if self.clock == "realtime":
-                self._advance_locked(now - self._last_physics)
-                self._last_physics = now
-            if not data:
-                if self._parser.pending and now - self._last_rx > 0.01:
-                    self._parser.expire()
-                return 0
-            self._last_rx = now
-            packets = self._parser.feed(data)
-            for packet in packets:
-                self._handle(packet, now)
-            return len(packets)
+            if fd is not None:
+                return self._serve_locked(fd, timeout_s)
+        time.sleep(timeout_s)  # hung up: nothing to serve (and the lock stays free)
+        return 0
+
+    def _serve_locked(self, fd: int, timeout_s: float) -> int:
+        try:
+            ready, _, _ = select.select([fd], [], [], timeout_s)
+            data = os.read(fd, 4096) if ready else b""
+        except OSError:
+            # EIO: no process holds the slave (cannot happen while we keep it open)
+            data = b""
+        now = time.monotonic()
+        if self.clock == "realtime":
+            self._advance_locked(now - self._last_physics)
+            self._last_physics = now
+        if not data:
+            if self._parser.pending and now - self._last_rx > 0.01:
+                self._parser.expire()
+            return 0
+        self._last_rx = now
+        self.stats.rx_bytes += len(data)
+        packets = self._parser.feed(data)
+        for packet in packets:
+            self._handle(packet, now)
+        return len(packets)
+
+    def serve_until(self, rx_bytes: int, timeout_s: float = 60.0) -> int:
+        """Serve until rx_bytes bytes have come in since the start (or the pty is gone), also
+        while the serving thread runs; returns stats.tx_bytes, the status bytes written by then.
+
+        Raises TimeoutError after timeout_s [s] of wall time (bytes written to the pty that
+        never reach it: cannot happen while the slave is open).
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                if self.stats.rx_bytes >= rx_bytes or self._master is None:
+                    return self.stats.tx_bytes
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"emulator received {self.stats.rx_bytes} of {rx_bytes} "
+                                   f"bytes within {timeout_s:g} s")
+            self.serve_once(0.01)
+
+    def served_port(self, path: str | os.PathLike | None = None):
+        """A dynamixel_sdk PortHandler on this bus (path: the link or device, default
+        :attr:`port`) whose writePort returns once the emulator has handled the bytes and
+        its status packets are readable on the port. Works with or without the serving
+        thread; passes as DynamixelBus(port_factory=emulator.served_port)."""
+        return _served_port_class()(os.fspath(path) if path is not None else self.port, self)
 
     def advance(self, dt: float) -> None:
         """Advance every servo's motion by dt [s] (stepped clock; also usable in realtime)."""
@@ -581,12 +628,15 @@ class ServoBusEmulator:
             self._advance_locked(dt)
 
     def _advance_locked(self, dt: float) -> None:
-        # long gaps (a stalled test) are split so the first-order model stays accurate
-        while dt > 0:
-            step = min(dt, 0.005)
+        # long gaps (a stalled test) are split so the first-order model stays accurate, into
+        # equal steps: subtracting 5 ms at a time left a remainder of ~1e-17 s whose step
+        # moved nothing and so reported a moving servo's speed as 0
+        if dt <= 0:
+            return
+        n = max(1, math.ceil(dt / _MAX_STEP_S - 1e-9))
+        for _ in range(n):
             for servo in self.servos.values():
-                servo.step(step)
-            dt -= step
+                servo.step(dt / n)
 
     # -- protocol ------------------------------------------------------------------------------
 
@@ -631,7 +681,7 @@ class ServoBusEmulator:
         self.stats.replies += 1
         if self._master is not None:
             with contextlib.suppress(OSError):
-                os.write(self._master, bytes(reply))
+                self.stats.tx_bytes += os.write(self._master, bytes(reply))
 
     @staticmethod
     def _replies(servo: Ax18Servo, instruction: int) -> bool:
@@ -766,6 +816,42 @@ class ServoBusEmulator:
     def sync_writes(self) -> list[Packet]:
         """SYNC_WRITE packets received, oldest first (from the last 2000 packets)."""
         return [p for _, p in list(self.stats.log) if p.instruction == INST_SYNC_WRITE]
+
+
+@functools.cache
+def _served_port_class() -> type:
+    """The PortHandler subclass behind ServoBusEmulator.served_port (the SDK is imported
+    only when it is used: the emulator itself does not need it)."""
+    from dynamixel_sdk import PortHandler
+
+    class ServedPort(PortHandler):
+        """PortHandler whose writes are served by the emulator before writePort returns."""
+
+        def __init__(self, port_name: str, emulator: ServoBusEmulator,
+                     timeout_s: float = 60.0) -> None:
+            super().__init__(port_name)
+            self.emulator = emulator
+            self.timeout_s = timeout_s
+
+        def writePort(self, packet):  # noqa: N802 - the SDK's name
+            emu = self.emulator
+            with emu._lock:
+                rx0, tx0 = emu.stats.rx_bytes, emu.stats.tx_bytes
+            waiting = self.ser.in_waiting
+            written = super().writePort(packet)
+            if not written:
+                return written
+            replied = emu.serve_until(rx0 + written, self.timeout_s) - tx0
+            # the pty hands bytes over asynchronously: wait until every reply is readable
+            deadline = time.monotonic() + self.timeout_s
+            while self.ser.in_waiting < waiting + replied and emu.connected:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"{replied} status bytes not readable on "
+                                       f"{self.port_name} within {self.timeout_s:g} s")
+                select.select([self.ser.fileno()], [], [], 0.01)
+            return written
+
+    return ServedPort
 
 
 def _sleep_until(deadline: float) -> None:
