@@ -9,6 +9,10 @@ debounce time. Publishes, with reliable transient-local QoS so late joiners see 
 Service ``touchdown/rearm`` (std_srvs/Trigger) forgets the landing for the next one.
 A joint_states message with missing joints, NaN efforts or a stamp going backwards is
 refused (throttled warning) and changes nothing.
+``diagnostics`` (diagnostic_msgs/DiagnosticArray, every ``diagnostics_period_s`` of wall time,
+also while a sim clock is paused): joint_states received, accepted and refused by reason, the
+joint_states publishers matched, the last accepted stamp and the latched state, so what the
+node did with its input can be read from outside.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ import sys
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -46,7 +52,12 @@ PARAMS = [
           lo=1e-3, hi=60.0),
     Param("max_sample_gap_s", 0.1, "longer gaps between joint_states count as this long, s",
           lo=1e-3, hi=10.0),
+    Param("diagnostics_period_s", 1.0, "diagnostics publish period (wall clock), s",
+          lo=0.05, hi=60.0, dynamic=False),
 ]
+
+#: Why a joint_states message was refused: the keys of the diagnostics' refusal counters.
+REFUSAL_REASONS = ("missing_joints", "effort_count", "non_finite", "stamp_order")
 
 
 def _thresholds(values: dict[str, Any]) -> str | None:
@@ -70,9 +81,18 @@ class TouchdownDetectorNode(Node):
         self.pub_touchdown = self.create_publisher(Bool, "touchdown", LATCHED_QOS)
         self.pub_legs = [self.create_publisher(Bool, f"touchdown/{leg}", LATCHED_QOS)
                          for leg in ("left", "right")]
-        self.create_subscription(JointState, "joint_states", self._on_joint_states,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.sub_js = self.create_subscription(
+            JointState, "joint_states", self._on_joint_states,
+            QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.create_service(Trigger, "touchdown/rearm", self._on_rearm)
+        # Counters over the node's life (a re-arm does not reset them).
+        self.received = 0
+        self.accepted = 0
+        self.refusals = dict.fromkeys(REFUSAL_REASONS, 0)
+        # Wall clock: on sim time a paused /clock would stop the diagnostics.
+        self.create_timer(self.p["diagnostics_period_s"], self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish(force=True)
 
     @staticmethod
@@ -105,31 +125,58 @@ class TouchdownDetectorNode(Node):
             self.detector.first_leg = old.first_leg
         return None
 
-    def _refuse(self, why: str) -> None:
+    def _refuse(self, reason: str, why: str) -> None:
         self.refused += 1
+        self.refusals[reason] += 1
         self.warn.warning("refused", f"joint_states refused: {why}")
 
     def _on_joint_states(self, msg: JointState) -> None:
+        self.received += 1
         index = {n: i for i, n in enumerate(msg.name)}
         missing = [n for n in JOINT_NAMES if n not in index]
         if missing:
-            return self._refuse(f"missing joints {missing}: expected {list(JOINT_NAMES)}")
+            return self._refuse("missing_joints",
+                                f"missing joints {missing}: expected {list(JOINT_NAMES)}")
         if len(msg.effort) != len(msg.name):
-            return self._refuse(f"{len(msg.name)} names but {len(msg.effort)} efforts")
+            return self._refuse("effort_count",
+                                f"{len(msg.name)} names but {len(msg.effort)} efforts")
         effort = [msg.effort[index[n]] for n in JOINT_NAMES]
         if not all(math.isfinite(e) for e in effort):
-            return self._refuse(f"efforts {effort} are not all finite")
+            return self._refuse("non_finite", f"efforts {effort} are not all finite")
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self._last_stamp is None:
             dt = 0.0
         elif stamp <= self._last_stamp:
-            return self._refuse(f"stamp {stamp:.6f} s is not after the previous "
-                                f"{self._last_stamp:.6f} s")
+            return self._refuse("stamp_order", f"stamp {stamp:.6f} s is not after the "
+                                f"previous {self._last_stamp:.6f} s")
         else:
             dt = min(stamp - self._last_stamp, self.p["max_sample_gap_s"])
         self._last_stamp = stamp
+        self.accepted += 1
         self.detector.update(np.asarray(effort, dtype=float).reshape(1, 2, 2), dt)
         self._publish()
+
+    def _publish_diagnostics(self) -> None:
+        touchdown, left, right = self._state if self._state is not None else (False,) * 3
+        refused = sum(self.refusals.values())
+        st = DiagnosticStatus(
+            level=DiagnosticStatus.OK, name="touchdown_detector",
+            message="touchdown" if touchdown else "waiting for touchdown",
+            hardware_id="touchdown_detector")
+        last = "" if self._last_stamp is None else f"{self._last_stamp:.9f}"
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("joint_states_received", self.received),
+            ("joint_states_accepted", self.accepted),
+            ("joint_states_refused", refused),
+            *((f"refused_{r}", n) for r, n in self.refusals.items()),
+            ("joint_states_publishers", self.sub_js.get_publisher_count()),
+            ("last_stamp_s", last),
+            ("touchdown", str(touchdown).lower()),
+            ("left_contact", str(left).lower()),
+            ("right_contact", str(right).lower()))]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
 
     def _publish(self, force: bool = False) -> None:
         d = self.detector

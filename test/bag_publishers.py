@@ -8,9 +8,11 @@
 the loop) and publishes its time series in real time as the node graph's topic contract
 (imu/*, joint_states, joint_commands, level_controller/state, touchdown*, sim/*, /clock,
 diagnostics), decimated to --rate-hz. `stream` publishes --count numbered messages of one
-kind at --rate-hz (the number is in position[0] of a JointState, in data of a Float64).
+kind at --rate-hz (the number, from --start, is in position[0] of a JointState, in data of a
+Float64).
 Both wait until every topic has a subscriber, wait for the reliable ones to be acknowledged
 at the end, and print one JSON line: messages published per topic and the wall-clock times.
+A publisher that cannot do either within --timeout-s exits with status 1 and says why.
 """
 
 from __future__ import annotations
@@ -18,14 +20,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 import time
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -39,6 +43,31 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BEST_EFFORT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 SENSOR = qos_profile_sensor_data
+
+
+#: Fast DDS data-writer profile of these publishers (theirs only: the recorder keeps its
+#: defaults). A reliable writer hears its readers' acknowledgements only in answer to its
+#: heartbeats, by default every 3 s: the wait for them at the end would mostly be that wait.
+WRITER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="rlg_bag_test_publisher" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def _use_writer_profile() -> None:
+    """WRITER_PROFILE as Fast DDS's default profile file, unless one is set already (read
+    when rclpy.init creates the participant)."""
+    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        return
+    fd, path = tempfile.mkstemp(prefix="rlg_bag_publisher_", suffix=".xml")
+    with os.fdopen(fd, "w") as f:
+        f.write(WRITER_PROFILE)
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = path
 
 
 def _stamp(ns: int) -> Time:
@@ -65,19 +94,32 @@ class Publishers:
         self.counts[topic] += 1
 
     def wait_subscribed(self, timeout_s: float) -> None:
+        """Until every writer has matched a reader (polled; exit 1 after timeout_s).
+
+        Our writers' match is enough for bag_recorder's readers: the recorder subscribes to a
+        topic only once its graph shows the publisher, i.e. once its participant has
+        discovered our writer, and DDS (Fast DDS: EDP::newLocalReaderProxyData) pairs a new
+        reader with the writers already discovered when the reader is created, before the
+        reader is announced. So by the time our writer learns of the reader, the reader has
+        matched the writer, and no message sent from now on is dropped for want of a match.
+        """
         deadline = time.monotonic() + timeout_s
         while any(p.get_subscription_count() < 1 for p in self.pubs.values()):
             if time.monotonic() > deadline:
                 missing = [t for t, p in self.pubs.items() if p.get_subscription_count() < 1]
                 sys.exit(f"no subscriber on {missing} after {timeout_s} s")
             time.sleep(0.02)
-        time.sleep(0.2)  # let the last matched readers finish their handshake
 
-    def wait_acked(self, timeout_s: float = 5.0) -> None:
+    def wait_acked(self, timeout_s: float) -> None:
+        """Until every reliable message is acknowledged by every reader (exit 1 after timeout_s):
+        a writer that goes away before that takes the unacknowledged ones with it."""
         from rclpy.duration import Duration
 
-        for topic in self.reliable:
-            self.pubs[topic].wait_for_all_acked(Duration(seconds=timeout_s))
+        deadline = time.monotonic() + timeout_s
+        for topic in sorted(self.reliable):
+            left = max(deadline - time.monotonic(), 0.0)
+            if not self.pubs[topic].wait_for_all_acked(Duration(seconds=left)):
+                sys.exit(f"{topic}: not every message acknowledged after {timeout_s} s")
 
 
 def _pace(start: float, k: int, period: float) -> None:
@@ -100,12 +142,13 @@ def run_stream(args, node) -> dict:
     start = time.monotonic()
     payload: list[float] = []
     for k in range(args.count):
+        number = float(args.start + k)
         if args.kind == "joint_states":
-            msg = JointState(name=JOINTS, position=[float(k), 0.0, 0.0, 0.0],
+            msg = JointState(name=JOINTS, position=[number, 0.0, 0.0, 0.0],
                              velocity=[0.0] * 4, effort=[0.0] * 4)
             msg.header.stamp = _stamp(time.time_ns())
         elif args.kind == "float64":
-            msg = Float64(data=float(k))
+            msg = Float64(data=number)
         elif args.kind == "array":
             payload = payload if k else [0.0] * args.size
             msg = Float64MultiArray(data=payload)
@@ -114,7 +157,7 @@ def run_stream(args, node) -> dict:
         pubs.publish(args.topic, msg)
         _pace(start, k + 1, period)
     last = time.time_ns()
-    pubs.wait_acked()
+    pubs.wait_acked(args.timeout_s)
     return {"published": pubs.counts, "first_ns": first, "last_ns": last}
 
 
@@ -157,7 +200,8 @@ def run_landing(args, node) -> dict:
     pubs.add("level_controller/state", Float64MultiArray, RELIABLE)
     pubs.add("sim/roll", Float64, RELIABLE)
     pubs.add("sim/base_pose", PoseStamped, RELIABLE)
-    pubs.add("sim/contact_forces", Float64MultiArray, RELIABLE)
+    for leg in ("left", "right"):
+        pubs.add(f"sim/contact/{leg}", WrenchStamped, RELIABLE)
     pubs.add("/clock", Clock, RELIABLE)
     pubs.wait_subscribed(args.timeout_s)
     for topic in ("touchdown", "touchdown/left", "touchdown/right"):
@@ -206,14 +250,22 @@ def run_landing(args, node) -> dict:
         half = float(s["roll"][k]) / 2
         pose.pose.orientation.x, pose.pose.orientation.w = math.sin(half), math.cos(half)
         pubs.publish("sim/base_pose", pose)
-        forces = Float64MultiArray(data=[float(s["normal"][k, 0]), float(s["friction"][k, 0]),
-                                         float(s["normal"][k, 1]), float(s["friction"][k, 1])])
-        pubs.publish("sim/contact_forces", forces)
+        # each foot's contact in its ground frame, stamped like every other row message:
+        # with the time of the row on the bag's clock (the recorder's)
+        for j, leg in enumerate(("left", "right")):
+            contact = WrenchStamped()
+            contact.header.stamp, contact.header.frame_id = now, f"{leg}_foot_ground"
+            contact.wrench.force.x = float(s["friction"][k, j])
+            contact.wrench.force.z = float(s["normal"][k, j])
+            pubs.publish(f"sim/contact/{leg}", contact)
+            if "first_contact_ns" not in wall and contact.wrench.force.z > 0.0:
+                wall["first_contact_ns"] = now.sec * 10**9 + now.nanosec
         for j, leg in enumerate(("left", "right")):
             if first_touch[j] is not None and first_touch[j] <= k < first_touch[j] + step:
                 pubs.publish(f"touchdown/{leg}", Bool(data=True))
         if detect is not None and detect <= k < detect + step:
             wall["touchdown_ns"] = time.time_ns()
+            wall["touchdown_row"] = n
             pubs.publish("touchdown", Bool(data=True))
         if n % max(1, int(round(1.0 / period))) == 0:
             diag = DiagnosticArray()
@@ -223,7 +275,7 @@ def run_landing(args, node) -> dict:
             pubs.publish("diagnostics", diag)
         _pace(start, n + 1, period)
     wall["last_ns"] = time.time_ns()
-    pubs.wait_acked()
+    pubs.wait_acked(args.timeout_s)
     return {"published": pubs.counts, **wall, "summary": run.summary()}
 
 
@@ -244,13 +296,18 @@ def main() -> int:
                     default="reliable")
     st.add_argument("--rate-hz", type=float, default=100.0)
     st.add_argument("--count", type=int, default=100)
+    st.add_argument("--start", type=int, default=0, help="number of the first message")
     st.add_argument("--no-wait", dest="wait_subscribers", action="store_false")
     for p in (la, st):
-        p.add_argument("--timeout-s", type=float, default=30.0)
+        p.add_argument("--timeout-s", type=float, default=60.0,
+                       help="for the subscribers, and for the acknowledgements at the end")
         p.add_argument("--linger-s", type=float, default=0.0,
-                       help="stay alive this long after publishing (latched topics)")
+                       help="stay alive this long after printing the JSON line (latched "
+                       "topics; SIGINT ends it early)")
     args = ap.parse_args()
+    _use_writer_profile()
     rclpy.init()
+    profile = os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"]
     node = rclpy.create_node("bag_test_publisher")
     try:
         result = run_landing(args, node) if args.mode == "landing" else run_stream(args, node)
@@ -261,6 +318,8 @@ def main() -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+        if os.path.basename(profile).startswith("rlg_bag_publisher_"):
+            os.unlink(profile)
     return 0
 
 

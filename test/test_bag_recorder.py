@@ -2,7 +2,8 @@
 
 Publishers run as separate rclpy processes (test/bag_publishers.py) on the test's own ROS
 domain; each test asserts on the bag written (topics, types, counts, times, QoS) and on the
-recorder's exit status.
+recorder's exit status. Every step waits for a condition (a file, flushed messages, a line of
+the recorder's log, a publisher's report) with a generous deadline; no time is assumed.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from pathlib import Path
 import pytest
 from bag_helpers import (
     BIN,
+    exit_status,
+    published,
     publisher_result,
     start_publisher,
     start_recorder,
@@ -26,7 +29,7 @@ from bag_helpers import (
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from rlg_nodes.bags import BagError, BagWriter, bag_info, mcap_path
+from rlg_nodes.bags import MAX_CHUNK_BYTES, BagError, BagWriter, bag_info, mcap_path, scan_counts
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -53,9 +56,11 @@ def test_records_1khz_streams_completely(ros_env, tmp_path):
                             "--count", "2000"),
             start_publisher(ros_env, "stream", "--topic", "imu/roll", "--kind", "float64",
                             "--qos", "sensor", "--rate-hz", "1000", "--count", "2000")]
-    results = [publisher_result(p) for p in pubs]
+    for p in pubs:
+        publisher_result(p)
     want = {"/joint_states": 2000, "/imu/roll": 2000}
-    wait_for_counts(mcap_path(bag), want)
+    wait_for_counts(mcap_path(bag), want, proc=rec)
+    seen_ns = time.time_ns()  # every message had been received and written by now
     rc, err = stop(rec)
     assert rc == 0, err
 
@@ -73,12 +78,12 @@ def test_records_1khz_streams_completely(ros_env, tmp_path):
     msgs = _read_all(bag)
     assert [m.position[0] for _, m in msgs["/joint_states"]] == [float(k) for k in range(2000)]
     assert [m.data for _, m in msgs["/imu/roll"]] == [float(k) for k in range(2000)]
-    end_ns = max(r["last_ns"] for r in results)
     for topic, items in msgs.items():
         times = [t for t, _ in items]
         assert times == sorted(times), topic
-        # reception times on the recorder's clock, inside the recording
-        assert started_ns <= times[0] and times[-1] <= end_ns + 5 * 10**9, topic
+        # reception times on the recorder's clock, inside the recording: after the
+        # publishers started, before the test found the messages on disk
+        assert started_ns <= times[0] and times[-1] <= seen_ns, topic
     for t_ns, m in msgs["/joint_states"]:
         stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
         assert stamp <= t_ns  # received after it was stamped
@@ -89,22 +94,34 @@ def test_records_1khz_streams_completely(ros_env, tmp_path):
 
 
 def test_latched_touchdown_and_a_topic_that_appears_later(ros_env, tmp_path):
+    # Stays until stopped, so the latched message outlives any start-up time of the recorder.
     latched = start_publisher(ros_env, "stream", "--topic", "touchdown", "--kind", "bool",
                               "--qos", "latched", "--count", "1", "--no-wait",
-                              "--linger-s", "30")
-    time.sleep(1.0)  # touchdown is published before the recorder exists
-    rec = start_recorder(ros_env, tmp_path, "late", "discovery_period_s:=0.2")
-    bag = tmp_path / "late"
+                              "--linger-s", "600")
+    rec = None
     try:
+        # touchdown is published (the publisher says so) before the recorder exists
+        assert published(latched)["published"] == {"touchdown": 1}
+        rec = start_recorder(ros_env, tmp_path, "late", "discovery_period_s:=0.2")
+        bag = tmp_path / "late"
         wait_for_file(mcap_path(bag), rec)
-        time.sleep(1.5)  # the recorder has been running for a while: sim/slip is new to it
+        began = rec.wait_for_line(r"recording \d+ topics into ")
+        # It records the latched topic, taking the publisher's transient local QoS ...
+        td = rec.wait_for_line(r"recording /touchdown \(std_msgs/msg/Bool, reliable, "
+                               r"transient_local\)")
+        # ... and only now, with the recorder running, does sim/slip get a publisher: the
+        # recorder can only find it by a later graph query (the late-joiner path).
         late = start_publisher(ros_env, "stream", "--topic", "sim/slip", "--kind", "float64",
                                "--rate-hz", "100", "--count", "50")
         assert publisher_result(late)["published"] == {"sim/slip": 50}
-        counts = wait_for_counts(mcap_path(bag), {"/touchdown": 1, "/sim/slip": 50})
-        assert counts.get("/touchdown") == 1
+        slip = rec.wait_for_line(r"recording /sim/slip \(std_msgs/msg/Float64, reliable, "
+                                 r"volatile\)")
+        assert began < td < slip, rec.output()
+        counts = wait_for_counts(mcap_path(bag), {"/touchdown": 1, "/sim/slip": 50}, proc=rec)
+        assert counts["/touchdown"] == 1
     finally:
-        rc, err = stop(rec)
+        if rec is not None:
+            rc, err = stop(rec)
         stop(latched)
     assert rc == 0, err
     msgs = _read_all(bag)
@@ -122,11 +139,16 @@ def test_sigint_finalises_and_sigkill_is_repaired_up_to_the_last_flush(ros_env, 
     wait_for_file(mcap_path(bag), rec)
     pub = start_publisher(ros_env, "stream", "--topic", "sim/roll", "--kind", "float64",
                           "--rate-hz", "500", "--count", "2500")
-    wait_for_counts(mcap_path(bag), {"/sim/roll": 500})  # recording for about 1 s
-    killed_ns = time.time_ns()
+    # While it runs, complete chunks with 500 messages are on disk. The file is far smaller
+    # than one chunk (chunk_size_bytes defaults to MAX_CHUNK_BYTES), so the flush timer, not
+    # the chunk size, closed them.
+    before = wait_for_counts(mcap_path(bag), {"/sim/roll": 500}, proc=rec)["/sim/roll"]
+    assert mcap_path(bag).stat().st_size < MAX_CHUNK_BYTES
     rec.send_signal(signal.SIGKILL)
-    rec.wait(timeout=10)
+    exit_status(rec)
     stop(pub)
+    flushed = scan_counts(mcap_path(bag))["/sim/roll"]  # what the kill left, complete
+    assert flushed >= before
 
     with pytest.raises(BagError, match="repair"):
         bag_info(bag)  # no metadata.yaml: refused with the way out named
@@ -137,12 +159,11 @@ def test_sigint_finalises_and_sigkill_is_repaired_up_to_the_last_flush(ros_env, 
                          capture_output=True, text=True, timeout=60)
     assert rep.returncode == 0, rep.stderr
     assert (bag / f"{bag.name}.mcap.damaged").exists()
-    msgs = _read_all(bag)["/sim/roll"]
-    values = [m.data for _, m in msgs]
-    assert len(values) >= 500
-    assert values == [float(k) for k in range(len(values))]  # a gapless prefix
-    lost_s = (killed_ns - msgs[-1][0]) * 1e-9
-    assert lost_s <= flush_s + 0.5, f"the last {lost_s:.3f} s were lost (flush {flush_s} s)"
+    values = [m.data for _, m in _read_all(bag)["/sim/roll"]]
+    # Every message the recorder had flushed before it died, as a gapless prefix, and nothing
+    # else. (How much a kill loses in time depends on the machine: bench/, not here.)
+    assert len(values) == flushed
+    assert values == [float(k) for k in range(len(values))]
 
     # The same recorder stopped by SIGINT leaves a finished bag without any repair.
     rec = start_recorder(ros_env, tmp_path, "clean", f"flush_period_s:={flush_s}")
@@ -151,7 +172,7 @@ def test_sigint_finalises_and_sigkill_is_repaired_up_to_the_last_flush(ros_env, 
     pub = start_publisher(ros_env, "stream", "--topic", "sim/roll", "--kind", "float64",
                           "--rate-hz", "500", "--count", "300")
     publisher_result(pub)
-    wait_for_counts(mcap_path(clean), {"/sim/roll": 300})
+    wait_for_counts(mcap_path(clean), {"/sim/roll": 300}, proc=rec)
     rc, err = stop(rec)
     assert rc == 0, err
     assert (clean / "metadata.yaml").exists()
@@ -169,13 +190,20 @@ def test_full_disk_is_a_clear_error_and_leaves_a_repairable_bag(ros_env, tmp_pat
                          preexec_fn=_limit_file_size)
     bag = tmp_path / "full"
     wait_for_file(mcap_path(bag), rec)
+    # First 300 JointStates (about 70 kB: they fit), on disk in flushed chunks ...
+    first = start_publisher(ros_env, "stream", "--topic", "joint_states", "--kind",
+                            "joint_states", "--rate-hz", "1000", "--count", "300")
+    publisher_result(first)
+    wait_for_counts(mcap_path(bag), {"/joint_states": 300}, proc=rec)
+    # ... then, numbered on, three times more than the limit leaves room for.
     pub = start_publisher(ros_env, "stream", "--topic", "joint_states", "--kind",
-                          "joint_states", "--rate-hz", "1000", "--count", "3000")
+                          "joint_states", "--rate-hz", "1000", "--count", "3000",
+                          "--start", "300")
     try:
-        rc = rec.wait(timeout=30)  # it stops by itself
+        rc = exit_status(rec)  # it stops by itself
     finally:
         stop(pub)
-    _, err = rec.communicate()
+    err = rec.output()
     assert rc == 1
     assert "File too large" in err and "rlg bag repair" in err
     assert mcap_path(bag).stat().st_size <= 200_000
@@ -183,7 +211,7 @@ def test_full_disk_is_a_clear_error_and_leaves_a_repairable_bag(ros_env, tmp_pat
                          env=ros_env, capture_output=True, text=True, timeout=60)
     assert rep.returncode == 0, rep.stderr
     values = [m.position[0] for _, m in _read_all(bag)["/joint_states"]]
-    assert len(values) > 100
+    assert len(values) >= 300  # at least what was flushed before the disk filled
     assert values == [float(k) for k in range(len(values))]
 
 
@@ -191,9 +219,8 @@ def test_unwritable_directory_and_existing_bag_are_refused(ros_env, tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("not a directory\n")
     rec = start_recorder(ros_env, blocker / "sub", "bag")
-    assert _wait(rec)
-    _, err = rec.communicate()
-    assert rec.returncode == 2
+    assert exit_status(rec) == 2
+    err = rec.output()
     assert str(blocker / "sub") in err
     assert blocker.read_text() == "not a directory\n"
 
@@ -207,27 +234,16 @@ def test_unwritable_directory_and_existing_bag_are_refused(ros_env, tmp_path):
     w.close()
     before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in existing.iterdir()}
     rec = start_recorder(ros_env, tmp_path, "old")
-    assert _wait(rec)
-    _, err = rec.communicate()
-    assert rec.returncode == 2
+    assert exit_status(rec) == 2
+    err = rec.output()
     assert "exists already" in err
     after = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in existing.iterdir()}
     assert after == before
 
 
-def _wait(proc: subprocess.Popen, timeout_s: float = 20.0) -> bool:
-    """True once the process has exited by itself (within timeout_s)."""
-    try:
-        proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        return False
-    return True
-
-
 def test_bad_parameter_stops_start_up(ros_env, tmp_path):
     rec = start_recorder(ros_env, tmp_path, "bad", "flush_period_s:=0.0")
-    assert _wait(rec)
-    _, err = rec.communicate()
-    assert rec.returncode == 2
+    assert exit_status(rec) == 2
+    err = rec.output()
     assert "flush_period_s" in err
     assert not (tmp_path / "bad").exists()

@@ -80,6 +80,8 @@ def test_landing_bags_hold_the_whole_topic_contract(landings):
                           "/touchdown": "std_msgs/msg/Bool",
                           "/level_controller/state": "std_msgs/msg/Float64MultiArray",
                           "/sim/base_pose": "geometry_msgs/msg/PoseStamped",
+                          "/sim/contact/left": "geometry_msgs/msg/WrenchStamped",
+                          "/sim/contact/right": "geometry_msgs/msg/WrenchStamped",
                           "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
                           "/clock": "rosgraph_msgs/msg/Clock"}
         for topic, msgtype in expected_types.items():
@@ -111,13 +113,42 @@ def test_bag_signals_are_the_simulated_landing(landings):
     np.testing.assert_array_equal(sig.effort, run.series["tau"][rows, 0])
     np.testing.assert_allclose(sig.leg_length, run.series["leg_length"][rows, 0], atol=1e-12)
     np.testing.assert_array_equal(sig.roll, run.series["roll"][rows, 0])
-    # touchdown on the bag's clock: when the publisher sent it
-    assert abs(sig.touchdown_s - result["touchdown_ns"] * 1e-9) < 0.05
-    # the detector fires after first contact, within the 4 ms of the model + one sample
-    assert 0.0 <= sig.touchdown_s - sig.first_contact_s <= 0.05
+    msgs = _messages(bag, "/touchdown", "/sim/contact/left", "/sim/contact/right")
+    # touchdown on the bag's clock: when the recorder received the one true touchdown,
+    # which the publisher sent at touchdown_ns
+    td_ns = [t for t, m in msgs["/touchdown"] if m.data]
+    assert len(td_ns) == 1 and sig.touchdown_s == td_ns[0] * 1e-9
+    assert td_ns[0] >= result["touchdown_ns"]
+    # first contact: the stamp of the first replayed row with a foot on the ground, the
+    # row where the simulation has one
+    contact = min((m.header.stamp.sec, m.header.stamp.nanosec, n)
+                  for topic in ("/sim/contact/left", "/sim/contact/right")
+                  for n, (_, m) in enumerate(msgs[topic]) if m.wrench.force.z > 0.0)
+    sec, nanosec, contact_row = contact
+    assert sig.first_contact_s == sec + 1e-9 * nanosec
+    assert sec * 10**9 + nanosec == result["first_contact_ns"] <= result["touchdown_ns"]
+    normal = run.series["normal"][rows, 0]
+    assert contact_row == int(np.argmax((normal > 0.0).any(axis=1)))
+    # The detector fires after first contact, within its debounce and one replayed sample
+    # (on the simulation's clock: row period step * control_dt).
+    row_s = step * params.control_dt
+    gap_s = (result["touchdown_row"] - contact_row) * row_s
+    assert 0.0 <= gap_s <= params.touchdown.debounce_s + row_s
     assert sig.lc_active[-1] and not sig.lc_active[0]
+    # imu/data is best effort (sensor-data QoS, as the contract has it): a loaded machine may
+    # drop a sample on the way, which no recorder can get back. So each recorded sample is
+    # checked against its row, found by its stamp: the row's (reliable, complete)
+    # joint_states carries the same one. The share that arrives is the contract test's.
+    stamped = _messages(bag, "/joint_states", "/imu/data")
+    row_of = {(m.header.stamp.sec, m.header.stamp.nanosec): n
+              for n, (_, m) in enumerate(stamped["/joint_states"])}
+    assert len(row_of) == len(rows)
+    imu_rows = [row_of[(m.header.stamp.sec, m.header.stamp.nanosec)]
+                for _, m in stamped["/imu/data"]]
+    assert imu_rows == sorted(set(imu_rows))  # in order, none twice
     imu = read_landing(bag, roll_source="imu")
-    np.testing.assert_allclose(imu.roll, run.series["roll_measured"][rows, 0], atol=1e-12)
+    np.testing.assert_allclose(imu.roll, run.series["roll_measured"][rows[imu_rows], 0],
+                               atol=1e-12)
 
 
 def test_plot_draws_figures_5_to_7_from_bags_overlaid(landings, tmp_path):
@@ -169,6 +200,16 @@ def test_compare_8_against_12_degrees_has_the_expected_signs(landings):
     table = _rlg("compare", str(b8), str(b12))
     assert table.returncode == 0, table.stderr
     assert "left_leg_length" in table.stdout and "the right leg moves more" in table.stdout
+
+
+def _messages(bag: Path, *topics: str) -> dict[str, list]:
+    """(log time ns, decoded message) of `topics` in the bag, by topic, read by rosbags."""
+    out: dict[str, list] = {t: [] for t in topics}
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic in out]
+        for conn, t_ns, data in reader.messages(connections=conns):
+            out[conn.topic].append((t_ns, TYPESTORE.deserialize_cdr(data, conn.msgtype)))
+    return out
 
 
 def _shifted(tr: Trace, by_s: float, label: str) -> Trace:

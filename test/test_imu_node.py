@@ -1,4 +1,8 @@
-"""imu_node as a separate process on the emulated chip: topics, parameters, faults, shutdown."""
+"""imu_node as a separate process on the emulated chip: topics, parameters, faults, shutdown.
+
+The node runs in real time (its emulator on the wall clock); the tests wait for what it
+publishes with a generous deadline and assert on the messages, never on how fast they came.
+"""
 
 import math
 import subprocess
@@ -21,19 +25,23 @@ from std_msgs.msg import Float64
 
 REPO = Path(__file__).resolve().parent.parent
 ROLL, PITCH = 0.2, -0.1
+#: For start-up, discovery and services: seconds on a loaded machine.
+DEADLINE_S = 60.0
 
 
 def start_node(env, tmp_path, overrides):
-    """The node with config/prototype.yaml and `overrides` on top.
+    """The node with config/prototype.yaml and `overrides` on top; its output goes to
+    tmp_path/imu_node.log (a file: a pipe nobody reads could fill and stall the node).
 
     The overrides go in a second parameter file: `-p` is a wildcard override and loses to the
     node's own section of the first file."""
     extra = tmp_path / "overrides.yaml"
     extra.write_text(yaml.safe_dump({"imu_node": {"ros__parameters": overrides}}))
-    return subprocess.Popen(
-        [sys.executable, "-m", "rlg_nodes.imu_node", "--ros-args",
-         "--params-file", str(REPO / "config" / "prototype.yaml"), "--params-file", str(extra)],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    with (tmp_path / "imu_node.log").open("w") as log:
+        return subprocess.Popen(
+            [sys.executable, "-m", "rlg_nodes.imu_node", "--ros-args", "--params-file",
+             str(REPO / "config" / "prototype.yaml"), "--params-file", str(extra)],
+            env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
 
 @pytest.fixture
@@ -49,7 +57,7 @@ def client(ros_env):
     rclpy.shutdown(context=ctx)
 
 
-def spin_until(node, done, timeout_s):
+def spin_until(node, done, timeout_s=DEADLINE_S):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end and not done():
         node.executor_for_test.spin_once(timeout_sec=0.05)
@@ -58,22 +66,22 @@ def spin_until(node, done, timeout_s):
 
 def set_param(node, name, value):
     cli = node.create_client(SetParameters, "/imu_node/set_parameters")
-    assert cli.wait_for_service(timeout_sec=10)
+    assert cli.wait_for_service(timeout_sec=DEADLINE_S)
     if isinstance(value, float):
         pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
     else:
         pv = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
     fut = cli.call_async(SetParameters.Request(parameters=[ParameterMsg(name=name, value=pv)]))
-    assert spin_until(node, fut.done, 10)
+    assert spin_until(node, fut.done)
     node.destroy_client(cli)
     return fut.result().results[0]
 
 
 def get_param(node, name):
     cli = node.create_client(GetParameters, "/imu_node/get_parameters")
-    assert cli.wait_for_service(timeout_sec=10)
+    assert cli.wait_for_service(timeout_sec=DEADLINE_S)
     fut = cli.call_async(GetParameters.Request(names=[name]))
-    assert spin_until(node, fut.done, 10)
+    assert spin_until(node, fut.done)
     node.destroy_client(cli)
     return fut.result().values[0]
 
@@ -91,7 +99,7 @@ def test_node_publishes_correct_imu_data_refuses_bad_parameters_and_survives_fau
         client.create_subscription(Imu, "imu/data_raw", raw.append, qos_profile_sensor_data)
         client.create_subscription(Float64, "imu/roll", rolls.append, qos_profile_sensor_data)
         client.create_subscription(DiagnosticArray, "diagnostics", diags.append, 10)
-        assert spin_until(client, lambda: len(data) >= 50 and raw and rolls and diags, 30), (
+        assert spin_until(client, lambda: len(data) >= 50 and raw and rolls and diags), (
             proc.poll(), len(data))
 
         m = data[-1]
@@ -115,12 +123,18 @@ def test_node_publishes_correct_imu_data_refuses_bad_parameters_and_survives_fau
         assert r.linear_acceleration_covariance[0] > 0
         assert r.angular_velocity_covariance[4] > 0
 
-        def diag_values():
-            return {kv.key: kv.value for kv in diags[-1].status[0].values} if diags else {}
+        def diag_values(k=-1):
+            return {kv.key: kv.value for kv in diags[k].status[0].values} if diags else {}
 
-        # a full diagnostics window after calibration
+        def window_published():
+            """Samples published in the last diagnostics window (after calibration)."""
+            if len(diags) < 2:
+                return 0
+            return int(diag_values(-1)["published"]) - int(diag_values(-2)["published"])
+
+        # a full diagnostics window after calibration, with samples published in it
         diags.clear()
-        assert spin_until(client, lambda: len(diags) >= 2, 10)
+        assert spin_until(client, lambda: window_published() > 0)
         values = diag_values()
         assert values["sensor_present"] == "true" and values["calibration"] == "done"
         assert float(values["achieved_rate_hz"]) > 0
@@ -135,24 +149,25 @@ def test_node_publishes_correct_imu_data_refuses_bad_parameters_and_survives_fau
         res = set_param(client, "gyro_range_dps", 1000)
         assert res.successful
 
-        # injected bus errors are counted and do not stop the data
+        # injected bus errors are counted and retried ...
+        assert diag_values()["transfer_errors"] == "0"
         assert set_param(client, "emulated_error_rate", 0.3).successful
-        diags.clear()
+        assert spin_until(client, lambda: int(diag_values()["transfer_errors"]) > 0
+                          and int(diag_values()["retries"]) > 0), diag_values()
+        # ... and do not stop the data: 50 more samples after the errors were counted
         n = len(data)
-        assert spin_until(client, lambda: len(data) > n + 50 and len(diags) >= 2, 20)
-        values = diag_values()
-        assert int(values["transfer_errors"]) > 0 and int(values["retries"]) > 0
+        assert spin_until(client, lambda: len(data) > n + 50), (proc.poll(), len(data) - n)
         assert proc.poll() is None
     finally:
         code = stop(proc)
-        output = proc.stdout.read()
-    assert code == 0, output
+    assert code == 0, (tmp_path / "imu_node.log").read_text()
 
 
 def test_bad_start_parameter_stops_the_node_with_a_reason(ros_env, tmp_path):
     proc = start_node(ros_env, tmp_path, {"device": "emulated", "accel_range_g": 3})
     try:
-        proc.communicate(timeout=30)
+        proc.wait(timeout=DEADLINE_S)
     finally:
         stop(proc)
     assert proc.returncode == 2
+    assert "accel_range_g" in (tmp_path / "imu_node.log").read_text()

@@ -1,8 +1,14 @@
-"""touchdown_detector as a process: fires on a load step, latches, refuses bad input, re-arms."""
+"""touchdown_detector as a process: fires on a load step, latches, refuses bad input, re-arms.
+
+The node's diagnostics count the joint_states it received, accepted and refused: the tests
+feed it in chunks and wait until it has received every message sent before they look at
+what it did, so "nothing fired" is only ever concluded about input the node processed.
+"""
 
 import math
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from nodeproc import Client, start, stop
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -12,84 +18,142 @@ from std_srvs.srv import Trigger
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim.plant import JOINT_NAMES
 
+#: Generous: process start-up and DDS discovery take seconds on a loaded machine.
+DEADLINE_S = 60.0
+#: Messages in flight at most: half the node's best-effort joint_states queue (depth 50),
+#: so a node that falls behind never has one overwritten before it takes it.
+CHUNK = 25
+FLIGHT = [0.15, -0.04, 0.15, -0.04]
+
+
+class Detector:
+    """The test's side of one detector: its outputs, its diagnostics, a joint_states feed."""
+
+    def __init__(self, client: Client, proc) -> None:
+        self.client, self.proc = client, proc
+        self.states = {"touchdown": [], "left": [], "right": []}
+        for key, topic in (("touchdown", "touchdown"), ("left", "touchdown/left"),
+                           ("right", "touchdown/right")):
+            client.node.create_subscription(
+                Bool, topic, lambda m, k=key: self.states[k].append(m.data), LATCHED_QOS)
+        self.diag: dict[str, str] = {}
+        client.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diag, 10)
+        self.pub = client.node.create_publisher(
+            JointState, "joint_states",
+            QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        self.sent = 0
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "touchdown_detector":
+                self.diag = {kv.key: kv.value for kv in st.values}
+
+    def count(self, key: str) -> int:
+        return int(self.diag.get(key, "0"))
+
+    def wait(self, cond, what: str) -> None:
+        assert self.client.spin_until(cond, DEADLINE_S), (
+            f"{what} within {DEADLINE_S} s; node alive: {self.proc.poll() is None}; "
+            f"diagnostics {self.diag}; outputs {self.states}")
+
+    def wait_connected(self) -> None:
+        """Both ends of joint_states matched (ours and, by its diagnostics, the node's)."""
+        self.wait(lambda: self.pub.get_subscription_count() > 0
+                  and self.count("joint_states_publishers") > 0,
+                  "joint_states not matched on both sides")
+
+    def wait_received(self) -> None:
+        self.wait(lambda: self.count("joint_states_received") >= self.sent,
+                  f"the node did not report all {self.sent} joint_states sent")
+
+    def feed(self, t0: float, seconds: float, efforts, names=JOINT_NAMES,
+             rate: float = 200.0) -> float:
+        """Publish `seconds` of joint_states stamped from t0 at `rate`; return the next stamp.
+
+        Returns once the node has received every message sent so far."""
+        n = int(round(seconds * rate))
+        for k in range(n):
+            ns = round((t0 + k / rate) * 1e9)
+            msg = JointState(name=list(names), position=[0.0] * len(names),
+                             effort=list(efforts))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+            self.pub.publish(msg)
+            self.sent += 1
+            if self.sent % CHUNK == 0:
+                self.wait_received()
+        self.wait_received()
+        return t0 + n / rate
+
+    def node_state(self) -> tuple[str, str, str]:
+        """The latched state as the node reports it, after everything it received."""
+        return self.diag["touchdown"], self.diag["left_contact"], self.diag["right_contact"]
+
 
 @pytest.fixture
-def graph(ros_env, tmp_path):
-    proc = start("rlg_nodes.touchdown_detector", ros_env, tmp_path, "touchdown_detector")
+def detector(ros_env, tmp_path):
+    proc = start("rlg_nodes.touchdown_detector", ros_env, tmp_path, "touchdown_detector",
+                 overrides={"diagnostics_period_s": 0.1})
     client = Client(ros_env)
-    yield proc, client
+    det = Detector(client, proc)
+    yield det
     client.close()
     assert stop(proc) == 0
 
 
-def _publisher(client):
-    return client.node.create_publisher(
-        JointState, "joint_states", QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
-
-
-def _feed(client, pub, t0, seconds, efforts, names=JOINT_NAMES, rate=200.0):
-    n = int(seconds * rate)
-    for k in range(n):
-        t = t0 + k / rate
-        msg = JointState(name=list(names), position=[0.0] * len(names),
-                         effort=list(efforts))
-        msg.header.stamp.sec = int(t)
-        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
-        pub.publish(msg)
-        client.spin_for(0.002)
-    return t0 + n / rate
-
-
-def test_fires_on_the_landing_load_latches_and_rearms(graph):
-    proc, client = graph
-    states = {"touchdown": [], "left": [], "right": []}
-    for key, topic in (("touchdown", "touchdown"), ("left", "touchdown/left"),
-                       ("right", "touchdown/right")):
-        client.node.create_subscription(Bool, topic, lambda m, k=key: states[k].append(m.data),
-                                        LATCHED_QOS)
-    pub = _publisher(client)
-    assert client.spin_until(lambda: pub.get_subscription_count() > 0, 20)
-    flight = [0.15, -0.04, 0.15, -0.04]
-    t = _feed(client, pub, 10.0, 0.5, flight)
+def test_fires_on_the_landing_load_latches_and_rearms(detector):
+    det = detector
+    det.wait_connected()
+    t = det.feed(10.0, 0.5, FLIGHT)
     # Servo noise of +-0.05 N m and one bad sample do not trigger it.
-    t = _feed(client, pub, t, 0.2, [0.2, 0.0, 0.1, -0.08])
-    bad = [math.nan, 0.0, 0.0, 0.0]
-    t = _feed(client, pub, t, 0.02, bad)
-    client.spin_for(0.3)
-    assert True not in states["touchdown"]
+    t = det.feed(t, 0.2, [0.2, 0.0, 0.1, -0.08])
+    t = det.feed(t, 0.02, [math.nan, 0.0, 0.0, 0.0])
+    assert det.count("joint_states_accepted") == 140  # flight and noise: processed
+    assert det.count("refused_non_finite") == 4  # the NaN sample: processed and refused
+    assert det.node_state() == ("false", "false", "false")
+    assert True not in det.states["touchdown"]
     # The left leg takes the load.
-    t = _feed(client, pub, t, 0.1, [-0.3, 0.9, 0.15, -0.04])
-    assert client.spin_until(lambda: states["touchdown"][-1:] == [True], 5)
-    assert states["left"][-1] is True and states["right"][-1] is False
+    t = det.feed(t, 0.1, [-0.3, 0.9, 0.15, -0.04])
+    det.wait(lambda: det.states["touchdown"][-1:] == [True] and det.states["left"][-1:] == [True],
+             "no touchdown on the left leg's load")
+    assert det.node_state() == ("true", "true", "false")
+    assert det.states["right"] and True not in det.states["right"]
     # Lifting off releases the leg but touchdown stays latched.
-    t = _feed(client, pub, t, 0.1, flight)
-    assert client.spin_until(lambda: states["left"][-1:] == [False], 5)
-    assert states["touchdown"][-1] is True
+    t = det.feed(t, 0.1, FLIGHT)
+    det.wait(lambda: det.states["left"][-1:] == [False], "the left leg was not released")
+    assert det.node_state() == ("true", "false", "false")
+    assert det.states["touchdown"][-1] is True
     # A late subscriber still sees it (transient local).
     late = []
-    client.node.create_subscription(Bool, "touchdown", lambda m: late.append(m.data),
-                                    LATCHED_QOS)
-    assert client.spin_until(lambda: late == [True], 5)
-    res = client.call(Trigger, "touchdown/rearm", Trigger.Request())
+    det.client.node.create_subscription(Bool, "touchdown", lambda m: late.append(m.data),
+                                        LATCHED_QOS)
+    det.wait(lambda: late == [True], "a late subscriber did not get the latched touchdown")
+    res = det.client.call(Trigger, "touchdown/rearm", Trigger.Request(), timeout_s=DEADLINE_S)
     assert res.success
-    assert client.spin_until(lambda: states["touchdown"][-1:] == [False], 5)
-    assert proc.poll() is None
+    det.wait(lambda: det.states["touchdown"][-1:] == [False], "re-arming did not clear it")
+    assert det.count("joint_states_refused") == 4
+    assert det.proc.poll() is None
 
 
-def test_missing_joints_and_backward_stamps_are_refused(graph):
-    proc, client = graph
-    states = []
-    client.node.create_subscription(Bool, "touchdown", lambda m: states.append(m.data),
-                                    LATCHED_QOS)
-    pub = _publisher(client)
-    assert client.spin_until(lambda: pub.get_subscription_count() > 0, 20)
-    t = _feed(client, pub, 5.0, 0.3, [0.15, -0.04, 0.15, -0.04])
+def test_missing_joints_and_backward_stamps_are_refused(detector):
+    det = detector
+    det.wait_connected()
+    t = det.feed(5.0, 0.3, FLIGHT)
     # Big efforts, but from a message without the right legs, or stamped in the past.
-    _feed(client, pub, t, 0.1, [2.0, 2.0], names=["left_hip", "left_knee"])
-    _feed(client, pub, 1.0, 0.1, [2.0, 2.0, 2.0, 2.0])
-    client.spin_for(0.3)
-    assert True not in states
-    assert proc.poll() is None
+    det.feed(t, 0.1, [2.0, 2.0], names=["left_hip", "left_knee"])
+    det.feed(1.0, 0.1, [2.0, 2.0, 2.0, 2.0])
+    # Every message reached the node and each bad one was refused for its reason.
+    assert det.count("joint_states_received") == 100
+    assert det.count("joint_states_accepted") == 60
+    assert det.count("refused_missing_joints") == 20
+    assert det.count("refused_stamp_order") == 20
+    assert det.count("joint_states_refused") == 40
+    assert det.node_state() == ("false", "false", "false")
+    assert True not in det.states["touchdown"]
+    # The refusals left the detector intact: the next valid load is acted upon.
+    det.feed(t, 0.1, [-0.3, 0.9, 0.15, -0.04])
+    det.wait(lambda: det.states["touchdown"][-1:] == [True], "no touchdown after the refusals")
+    assert det.count("joint_states_accepted") == 80
+    assert det.proc.poll() is None
 
 
 @pytest.mark.parametrize("executor", ["single", "bogus"])
@@ -97,22 +161,20 @@ def test_executor_parameter(ros_env, tmp_path, executor):
     """Every node takes `executor`: single runs it on rclpy's SingleThreadedExecutor, an
     unknown one stops start-up naming the parameter and the choices."""
     proc = start("rlg_nodes.touchdown_detector", ros_env, tmp_path, "touchdown_detector",
-                 overrides={"executor": executor})
+                 overrides={"executor": executor, "diagnostics_period_s": 0.1})
     if executor == "bogus":
-        assert proc.wait(30) == 2
+        assert proc.wait(DEADLINE_S) == 2
         log = (tmp_path / "touchdown_detector.log").read_text()
         assert "executor = 'bogus'" in log and "one of events, single" in log
         return
     client = Client(ros_env)
     try:
-        seen = []
-        client.node.create_subscription(Bool, "touchdown", lambda m: seen.append(m.data),
-                                        LATCHED_QOS)
-        pub = _publisher(client)
-        assert client.spin_until(lambda: seen == [False], 20)
-        t = _feed(client, pub, 0.0, 0.2, [0.0] * 4)
-        _feed(client, pub, t, 0.1, [-0.6, 0.0, 0.0, 0.0])  # the left hip takes load
-        assert client.spin_until(lambda: seen[-1:] == [True], 5)
+        det = Detector(client, proc)
+        det.wait(lambda: det.states["touchdown"] == [False], "no initial touchdown state")
+        det.wait_connected()
+        t = det.feed(0.0, 0.2, [0.0] * 4)
+        det.feed(t, 0.1, [-0.6, 0.0, 0.0, 0.0])  # the left hip takes load
+        det.wait(lambda: det.states["touchdown"][-1:] == [True], "no touchdown")
         assert "ready (single executor)" in (tmp_path / "touchdown_detector.log").read_text()
     finally:
         client.close()
