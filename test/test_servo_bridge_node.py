@@ -97,9 +97,13 @@ class Client:
         raise AssertionError(f"no joint_states with {name}")
 
     def bus_status(self):
-        if not self.diags:
-            return None
-        return next(s for s in self.diags[-1].status if s.name == "servo_bridge: bus")
+        """The newest bus status (None before the first): not every diagnostics message on
+        the topic carries one."""
+        for msg in reversed(self.diags):
+            for status in msg.status:
+                if status.name == "servo_bridge: bus":
+                    return status
+        return None
 
     def bus_values(self) -> dict[str, str]:
         """Key-values of the latest bridge diagnostics ({} before the first)."""
