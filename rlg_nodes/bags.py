@@ -273,7 +273,14 @@ def _deserialize(data: bytes, msgtype: str):
 
 @dataclass
 class LandingSignals:
-    """A landing read from a bag; times [s] on the bag's clock (log time).
+    """A landing read from a bag; times [s] on the clock of the joint_states stamps.
+
+    Times are those of the states, not of their arrival at the recorder (which lags by
+    whatever the machine's load makes it): a stamped message (joint_states, imu/data,
+    sim/contact/*) is timed by its stamp; an unstamped one (touchdown, level_controller/state,
+    sim/roll) by the newest joint_states stamp the recorder had received before it, i.e. when
+    it came, on the plant's clock. A bag whose joint_states carry no stamps is timed by its
+    log times (the recorder's clock) throughout.
 
     joint_t (n,), q and effort (n, 4) in JOINT_NAMES order [rad, N m]; leg_length (n, 2)
     vertical hip-to-foot length left/right [m]; roll_t, roll (m,) [rad] with roll_source
@@ -303,6 +310,10 @@ def _roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
 
 def _suffix_match(topic: str, name: str) -> bool:
     return topic == "/" + name or topic.endswith("/" + name)
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSignals:
@@ -340,23 +351,27 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
         raise BagError(f"{path}: no {roll_topic} topic in the bag for roll source "
                        f"{roll_source!r}")
 
-    joint_t: list[float] = []
+    # Each time is kept as (log time, own stamp or None, newest joint_states stamp before it
+    # or None) and settled after the loop, once it is known whether joint_states are stamped.
+    joint_t: list[tuple] = []
     q_rows: list[list[float]] = []
     e_rows: list[list[float]] = []
-    roll_t: list[float] = []
+    roll_t: list[tuple] = []
     roll: list[float] = []
-    lc_t: list[float] = []
+    lc_t: list[tuple] = []
     lc: list[bool] = []
-    td_t: list[float] = []
+    td_t: list[tuple] = []
     td: list[bool] = []
-    contact_s: float | None = None
+    contact: list[tuple] = []
+    newest: float | None = None  # the newest joint_states stamp so far
+    stamped = True  # every joint_states message carries a stamp
     counts: dict[str, int] = {}
     index = {n: j for j, n in enumerate(JOINT_NAMES)}
     for topic, msgtype, t_ns, data in iter_messages(path, names):
         kind = names[topic]
         counts[kind] = counts.get(kind, 0) + 1
-        t = t_ns * 1e-9
         msg = _deserialize(data, msgtype)
+        t = (t_ns * 1e-9, None, newest)  # an unstamped message's
         if kind == "joint_states":
             pos = [math.nan] * 4
             eff = [math.nan] * 4
@@ -368,7 +383,10 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
                     pos[j] = float(msg.position[k])
                 if k < len(msg.effort):
                     eff[j] = float(msg.effort[k])
-            joint_t.append(t)
+            stamp = _stamp_s(msg.header.stamp)
+            stamped = stamped and stamp > 0.0
+            newest = stamp
+            joint_t.append((t[0], stamp, None))
             q_rows.append(pos)
             e_rows.append(eff)
         elif kind == roll_topic == "sim/roll":
@@ -376,7 +394,7 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
             roll.append(float(msg.data))
         elif kind == roll_topic == "imu/data":
             o = msg.orientation
-            roll_t.append(t)
+            roll_t.append((t[0], _stamp_s(msg.header.stamp) or None, newest))
             roll.append(_roll_from_quaternion(o.x, o.y, o.z, o.w))
         elif kind == "touchdown":
             td_t.append(t)
@@ -389,31 +407,41 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
                 lc.append(values[labels.index("active")] > 0.5)
         elif kind.startswith("sim/contact/"):
             if msg.wrench.force.z > 0.0:  # the normal force, stamped with its sim time
-                stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-                contact_s = stamp if contact_s is None else min(contact_s, stamp)
-        elif kind == "sim/contact_forces" and contact_s is None:  # bags before the stamps
+                contact.append((t[0], _stamp_s(msg.header.stamp) or None, newest))
+        elif kind == "sim/contact_forces" and not contact:  # bags before the stamps
             f = list(msg.data)
             if len(f) >= 3 and (f[0] > 0.0 or f[2] > 0.0):
-                contact_s = t
+                contact.append(t)
     if not joint_t:
         raise BagError(f"{path}: joint_states has no messages")
+    first = joint_t[0][1]
+
+    def when(entry: tuple) -> float:
+        log_t, own, before = entry
+        if not stamped:
+            return log_t
+        if own is not None:
+            return own
+        return before if before is not None else first  # before any joint_states: the start
+
+    contact_s = min((when(c) for c in contact), default=None)
     q = np.asarray(q_rows, dtype=float)
     effort = np.asarray(e_rows, dtype=float)
     _, y = forward_kinematics(q.reshape(-1, 2, 2), leg)
     leg_length = -np.asarray(y)  # vertical length: -y of eq. 8 in each hip frame
-    touchdown_s = next((t for t, v in zip(td_t, td, strict=True) if v), None)
+    touchdown_s = next((when(t) for t, v in zip(td_t, td, strict=True) if v), None)
     if not lc_t:  # no controller state recorded: the trigger is the touchdown signal
         lc_t, lc = td_t, td
     return LandingSignals(
         path=Path(path),
-        joint_t=np.asarray(joint_t),
+        joint_t=np.asarray([when(t) for t in joint_t]),
         q=q,
         effort=effort,
         leg_length=leg_length,
-        roll_t=np.asarray(roll_t),
+        roll_t=np.asarray([when(t) for t in roll_t]),
         roll=np.asarray(roll),
         roll_source=roll_topic,
-        lc_t=np.asarray(lc_t, dtype=float),
+        lc_t=np.asarray([when(t) for t in lc_t], dtype=float),
         lc_active=np.asarray(lc, dtype=bool),
         touchdown_s=touchdown_s,
         first_contact_s=contact_s,

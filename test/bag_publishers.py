@@ -7,9 +7,11 @@
 `landing` simulates one landing with rlg_sim (the emulated MPU-6050 and Kalman filter in
 the loop) and publishes its time series in real time as the node graph's topic contract
 (imu/*, joint_states, joint_commands, level_controller/state, touchdown*, sim/*, /clock,
-diagnostics), decimated to --rate-hz. `stream` publishes --count numbered messages of one
-kind at --rate-hz (the number, from --start, is in position[0] of a JointState, in data of a
-Float64).
+diagnostics), decimated to --rate-hz, never more than WINDOW_ROWS rows ahead of the readers'
+acknowledgements; the stamps of a row are its time on the landing's timeline (stamp0_ns in
+the JSON line plus its sim time). `stream` publishes --count numbered
+messages of one kind at --rate-hz (the number, from --start, is in position[0] of a
+JointState, in data of a Float64).
 Both wait until every topic has a subscriber, wait for the reliable ones to be acknowledged
 at the end, and print one JSON line: messages published per topic and the wall-clock times.
 A publisher that cannot do either within --timeout-s exits with status 1 and says why.
@@ -43,6 +45,11 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BEST_EFFORT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 SENSOR = qos_profile_sensor_data
+#: landing: rows sent before the replay waits for every reliable message to be acknowledged.
+#: 20 rows are about 320 messages, within what Fast DDS's shared-memory port holds for a
+#: reader (512 by default): a recorder that falls behind (a loaded machine) then never has
+#: messages dropped on the way, best effort ones lost and reliable ones resent out of order.
+WINDOW_ROWS = 20
 
 
 #: Fast DDS data-writer profile of these publishers (theirs only: the recorder keeps its
@@ -210,9 +217,15 @@ def run_landing(args, node) -> dict:
     period = step * dt
     start = time.monotonic()
     wall = {"first_ns": time.time_ns()}
+    # Stamps put each row on the landing's own timeline, the wall time at the start plus the
+    # row's sim time (as sim_plant stamps each state with its sim time): they do not depend
+    # on how well the replay keeps to real time on a loaded machine.
+    wall["stamp0_ns"] = wall["first_ns"]
     rows = range(0, len(t), step)
     for n, k in enumerate(rows):
-        now = _stamp(time.time_ns())
+        if n and n % WINDOW_ROWS == 0:
+            pubs.wait_acked(args.timeout_s)  # never more than a window ahead of the readers
+        now = _stamp(wall["stamp0_ns"] + int(round(t[k] * 1e9)))
         pubs.publish("/clock", Clock(clock=_stamp(int(round(t[k] * 1e9)))))
         r = float(s["roll_measured"][k])
         raw = Imu()
@@ -264,9 +277,13 @@ def run_landing(args, node) -> dict:
             if first_touch[j] is not None and first_touch[j] <= k < first_touch[j] + step:
                 pubs.publish(f"touchdown/{leg}", Bool(data=True))
         if detect is not None and detect <= k < detect + step:
+            # The unstamped touchdown reaches the readers after this row's joint_states and
+            # before the next row's: a reader can time it by the joint_states before it.
+            pubs.wait_acked(args.timeout_s)
             wall["touchdown_ns"] = time.time_ns()
             wall["touchdown_row"] = n
             pubs.publish("touchdown", Bool(data=True))
+            pubs.wait_acked(args.timeout_s)
         if n % max(1, int(round(1.0 / period))) == 0:
             diag = DiagnosticArray()
             diag.header.stamp = now

@@ -7,6 +7,7 @@ domain, once for the module. The CLI commands run as subprocesses on those bags.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
@@ -113,27 +114,40 @@ def test_bag_signals_are_the_simulated_landing(landings):
     np.testing.assert_array_equal(sig.effort, run.series["tau"][rows, 0])
     np.testing.assert_allclose(sig.leg_length, run.series["leg_length"][rows, 0], atol=1e-12)
     np.testing.assert_array_equal(sig.roll, run.series["roll"][rows, 0])
-    msgs = _messages(bag, "/touchdown", "/sim/contact/left", "/sim/contact/right")
-    # touchdown on the bag's clock: when the recorder received the one true touchdown,
-    # which the publisher sent at touchdown_ns
+    # Times are the rows' on the landing's timeline (stamp0_ns plus sim time), read from the
+    # joint_states stamps: exactly, however late the messages reached the recorder.
+    def row_s(n: int) -> float:
+        sec, nanosec = divmod(result["stamp0_ns"] + int(round(run.series["t"][rows[n]] * 1e9)),
+                              10**9)
+        return sec + 1e-9 * nanosec
+
+    np.testing.assert_array_equal(sig.joint_t, [row_s(n) for n in range(len(rows))])
+    msgs = _messages(bag, "/joint_states", "/touchdown", "/sim/contact/left",
+                     "/sim/contact/right")
+    # touchdown: the recorder received the one true touchdown after the publisher sent it,
+    # and it is timed when it came, by the newest joint_states stamp the recorder had then:
+    # that of the row it was sent in (the replay sends it after that row's joint_states
+    # reached the recorder, and the next row only once it has)
     td_ns = [t for t, m in msgs["/touchdown"] if m.data]
-    assert len(td_ns) == 1 and sig.touchdown_s == td_ns[0] * 1e-9
-    assert td_ns[0] >= result["touchdown_ns"]
+    assert len(td_ns) == 1 and td_ns[0] >= result["touchdown_ns"]
+    newest = bisect.bisect_left([t for t, _ in msgs["/joint_states"]], td_ns[0]) - 1
+    assert newest == result["touchdown_row"]
+    assert sig.touchdown_s == sig.joint_t[newest] == row_s(newest)
     # first contact: the stamp of the first replayed row with a foot on the ground, the
-    # row where the simulation has one
+    # row where the simulation has one, sent before the touchdown
     contact = min((m.header.stamp.sec, m.header.stamp.nanosec, n)
                   for topic in ("/sim/contact/left", "/sim/contact/right")
                   for n, (_, m) in enumerate(msgs[topic]) if m.wrench.force.z > 0.0)
     sec, nanosec, contact_row = contact
-    assert sig.first_contact_s == sec + 1e-9 * nanosec
-    assert sec * 10**9 + nanosec == result["first_contact_ns"] <= result["touchdown_ns"]
     normal = run.series["normal"][rows, 0]
     assert contact_row == int(np.argmax((normal > 0.0).any(axis=1)))
+    assert sig.first_contact_s == row_s(contact_row) == sec + 1e-9 * nanosec
+    assert sec * 10**9 + nanosec == result["first_contact_ns"] <= result["touchdown_ns"]
     # The detector fires after first contact, within its debounce and one replayed sample
     # (on the simulation's clock: row period step * control_dt).
-    row_s = step * params.control_dt
-    gap_s = (result["touchdown_row"] - contact_row) * row_s
-    assert 0.0 <= gap_s <= params.touchdown.debounce_s + row_s
+    period_s = step * params.control_dt
+    gap_s = (result["touchdown_row"] - contact_row) * period_s
+    assert 0.0 <= gap_s <= params.touchdown.debounce_s + period_s
     assert sig.lc_active[-1] and not sig.lc_active[0]
     # imu/data is best effort (sensor-data QoS, as the contract has it): a loaded machine may
     # drop a sample on the way, which no recorder can get back. So each recorded sample is
@@ -149,6 +163,7 @@ def test_bag_signals_are_the_simulated_landing(landings):
     imu = read_landing(bag, roll_source="imu")
     np.testing.assert_allclose(imu.roll, run.series["roll_measured"][rows[imu_rows], 0],
                                atol=1e-12)
+    np.testing.assert_array_equal(imu.roll_t, sig.joint_t[imu_rows])
 
 
 def test_plot_draws_figures_5_to_7_from_bags_overlaid(landings, tmp_path):
