@@ -469,6 +469,7 @@ class ServoBusEmulator:
         self._parser = PacketParser()
         self._lock = threading.RLock()
         self._master: int | None = None
+        self._pty_count = 0  # ptys opened so far: tells a serve_once that its pty was replaced
         self._slave: int | None = None
         self._slave_name = ""
         self._thread: threading.Thread | None = None
@@ -485,6 +486,7 @@ class ServoBusEmulator:
         tty.setraw(slave)  # no echo, no line discipline: bytes pass unchanged
         os.set_blocking(master, False)
         self._master, self._slave = master, slave
+        self._pty_count += 1
         self._slave_name = os.ttyname(slave)
         self._parser.expire()
         if self.link_path:
@@ -568,20 +570,29 @@ class ServoBusEmulator:
             self.serve_once(0.002)
 
     def serve_once(self, timeout_s: float = 0.0) -> int:
-        """Handle the bytes that arrive within timeout_s; returns the packets handled."""
-        with self._lock:
-            fd = self._master
-            if fd is not None:
-                return self._serve_locked(fd, timeout_s)
-        time.sleep(timeout_s)  # hung up: nothing to serve (and the lock stays free)
-        return 0
+        """Handle the bytes that arrive within timeout_s; returns the packets handled.
 
-    def _serve_locked(self, fd: int, timeout_s: float) -> int:
+        The wait for bytes is outside the lock: a plant calling set_present_state / command
+        every step must not wait for the serving thread's select (it did: 8 calls took 4.5 ms
+        while the bus was idle, more than a 1 ms control period).
+        """
+        with self._lock:
+            fd, pty = self._master, self._pty_count
+        if fd is None:
+            time.sleep(timeout_s)  # hung up: nothing to serve
+            return 0
+        with contextlib.suppress(OSError, ValueError):  # closed meanwhile: seen below
+            select.select([fd], [], [], timeout_s)
+        with self._lock:
+            if self._pty_count != pty or self._master is None:
+                return 0  # the pty went (or was replaced) while we waited
+            return self._serve_locked(self._master)
+
+    def _serve_locked(self, fd: int) -> int:
         try:
-            ready, _, _ = select.select([fd], [], [], timeout_s)
-            data = os.read(fd, 4096) if ready else b""
+            data = os.read(fd, 4096)  # non-blocking: EAGAIN when another caller took them
         except OSError:
-            # EIO: no process holds the slave (cannot happen while we keep it open)
+            # EAGAIN, or EIO: no process holds the slave (cannot happen while we keep it)
             data = b""
         now = time.monotonic()
         if self.clock == "realtime":
