@@ -324,6 +324,11 @@ class ServoBridge(Node):
 
     def _cycle(self) -> None:
         start = self._now()  # cycle rate and diagnostics period: on the timer's clock
+        if self._cycle_starts and start <= self._cycle_starts[-1]:
+            # sim time has not moved since the last cycle (a timer catching up on a clock
+            # that jumped): nothing moved either, and a second joint_states with the same
+            # stamp would be refused downstream
+            return
         wall_start = time.monotonic()
         self._cycle_starts.append(start)
         log = self.get_logger()
@@ -365,7 +370,7 @@ class ServoBridge(Node):
     def achieved_rate_hz(self) -> float:
         """Cycles per second over the last second of cycles."""
         starts = [s for s in self._cycle_starts if s >= self._cycle_starts[-1] - 1.0]
-        if len(starts) < 2 or starts[-1] <= starts[0]:  # (sim time may stand still)
+        if len(starts) < 2:
             return 0.0
         return (len(starts) - 1) / (starts[-1] - starts[0])
 

@@ -79,7 +79,11 @@ def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path):
                                         lambda m: seen["q"].append(list(m.position)), 10)
         client.node.create_subscription(Bool, "touchdown", on_touchdown, LATCHED_QOS)
         node = client.node
-        ready = client.spin_until(lambda: node.count_publishers("joint_states") >= 1
+        # The bridge is up once it subscribes joint_commands: it does so after its start-up
+        # checks (the plant has a joint_states publisher of its own, so that count says
+        # nothing about the bridge; and on sim time it publishes only once the clock runs).
+        ready = client.spin_until(lambda: node.count_subscribers("joint_commands") >= 1
+                                  and node.count_publishers("joint_states") >= 2
                                   and node.count_publishers("joint_commands") >= 1
                                   and node.count_publishers("touchdown") >= 1, 60)
         assert ready, [p.poll() for p in procs]

@@ -3,9 +3,11 @@
 The bridge runs on its own wall clock (its cycle timer, watchdog and fault timers), so the
 tests wait for what it does with a generous deadline (WAIT_S) and assert on the outcome;
 where the outcome depends on where a servo is when the bridge acts, the emulator is on its
-stepped clock and the test moves the servo.
+stepped clock and the test moves the servo. On sim time (the last test) the test owns both
+the bridge's clock and the servos', and the bridge runs in the test's process.
 """
 
+import functools
 import math
 import subprocess
 import sys
@@ -19,10 +21,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nodeproc import stop
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
+from rlg_nodes import servo_bridge
 from rlg_nodes.drivers import ax18_table as t
+from rlg_nodes.drivers.dynamixel_bus import DynamixelBus
 from rlg_nodes.emulators.ax18 import ServoBusEmulator
 
 pytestmark = pytest.mark.ros
@@ -332,3 +339,68 @@ def test_bad_parameters_stop_start_up_with_the_reason(emu, ros_env, param, words
         stop(proc)
     assert proc.returncode == 2 and words in out
     assert not any(emu.command(i).torque_enabled for i in IDS)
+
+
+class WallClockJump:
+    """Stands in for servo_bridge's `time`: monotonic() reads `offset` seconds late."""
+
+    def __init__(self) -> None:
+        self.offset = 0.0
+
+    def monotonic(self) -> float:
+        return time.monotonic() + self.offset
+
+
+def test_on_sim_time_the_watchdog_counts_sim_seconds(ros_env, monkeypatch):
+    """With use_sim_time the command watchdog (and the tracking timeout) run on the
+    simulation's clock, where sim_plant's servos move: ten wall seconds without commands do
+    nothing, a third of a sim second does."""
+    emu = ServoBusEmulator(IDS, clock="stepped")  # the knee stays where it is
+    # the bridge in this process, its bus served in step with each write (no thread to wait
+    # for) and its wall clock one the test can move on
+    monkeypatch.setattr(servo_bridge, "DynamixelBus",
+                        functools.partial(DynamixelBus, port_factory=emu.served_port))
+    wall = WallClockJump()
+    monkeypatch.setattr(servo_bridge, "time", wall)
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
+    bridge = servo_bridge.ServoBridge(context=ctx, parameter_overrides=[
+        Parameter("port", value=emu.port), Parameter("use_sim_time", value=True),
+        Parameter("command_timeout_s", value=0.25)])
+    helper = Node("sim_clock", context=ctx)
+    clock = helper.create_publisher(Clock, "/clock", 10)
+    stamps: list[float] = []
+    helper.create_subscription(JointState, "joint_states", lambda m: stamps.append(
+        m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), 50)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(bridge)
+    executor.add_node(helper)
+
+    def cycle_at(sim_s: float) -> None:
+        """Sim time to sim_s, and the bridge's cycle at that time done (its joint_states)."""
+        stamp = Time(nanoseconds=round(sim_s * 1e9)).to_msg()
+        deadline = time.monotonic() + WAIT_S
+        while not stamps or stamps[-1] < sim_s:
+            assert time.monotonic() < deadline, f"no cycle at sim time {sim_s} s"
+            clock.publish(Clock(clock=stamp))
+            executor.spin_once(timeout_sec=0.01)
+        assert stamps[-1] == pytest.approx(sim_s, abs=1e-9), "stamped with sim time"
+
+    knee_goal = functools.partial(emu.register, 2, "goal_position")
+    try:
+        cycle_at(1.0)
+        # the subscription's callback, called directly: the command's time is the sim time
+        bridge._on_command(JointState(name=["left_knee"], position=[1.0]))
+        cycle_at(1.01)
+        assert knee_goal() == t.rad_to_ticks(1.0)
+        wall.offset += 10.0  # ten wall seconds without a command ...
+        cycle_at(1.2)  # ... but only 0.2 sim s: still the commanded goal
+        assert knee_goal() == t.rad_to_ticks(1.0)
+        cycle_at(1.3)  # 0.3 sim s > command_timeout_s: hold the present position
+        assert knee_goal() == emu.register(2, "present_position") == 512
+    finally:
+        executor.shutdown()
+        bridge.destroy_node()
+        helper.destroy_node()
+        rclpy.shutdown(context=ctx)
+        emu.close()
