@@ -14,18 +14,33 @@ REPO = Path(__file__).resolve().parent.parent
 _domain_counter = itertools.count()
 
 
-def _next_domain_id() -> int:
-    """A ROS_DOMAIN_ID for one test: RLG_TEST_DOMAIN_BASE (default from the pid) + a counter.
+def _domain_range() -> tuple[int, int]:
+    """The ROS_DOMAIN_IDs this run may use, lo..hi inclusive: RLG_TEST_DOMAINS ("41-70"),
+    default 1-100 (Fast DDS's ports stay below Linux's ephemeral range up to 101)."""
+    text = os.environ.get("RLG_TEST_DOMAINS", "1-100")
+    try:
+        lo, hi = (int(x) for x in text.split("-"))
+    except ValueError:
+        raise pytest.UsageError(f"RLG_TEST_DOMAINS={text!r}: expected LO-HI, e.g. 41-70") from None
+    if not 0 <= lo <= hi <= 232:
+        raise pytest.UsageError(f"RLG_TEST_DOMAINS={text!r}: expected 0 <= LO <= HI <= 232")
+    return lo, hi
 
-    Ids stay in 1..100 (Fast-DDS port range on Linux); parallel runs on the same machine
-    should set RLG_TEST_DOMAIN_BASE to different values. Under pytest-xdist each worker
-    counts within its own share of the range, so two workers never meet on one domain.
+
+def _next_domain_id() -> int:
+    """A ROS_DOMAIN_ID for one test, from this run's range (RLG_TEST_DOMAINS).
+
+    Two runs on one machine at the same time (a developer's and CI's, or two helpers') must
+    be given ranges that do not overlap. Under pytest-xdist each worker takes its own share
+    of the range, so two workers never meet on one domain; within a share the ids go round,
+    starting from the pid (a test rarely meets a domain the previous run left busy).
     """
-    base = int(os.environ.get("RLG_TEST_DOMAIN_BASE", 1 + os.getpid() % 60))
-    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    lo, hi = _domain_range()
+    workers = max(int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")), 1)
     worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").lstrip("gw") or 0)
-    share = 100 // max(workers, 1)
-    return 1 + worker * share + (base - 1 + next(_domain_counter)) % share
+    share = max((hi - lo + 1) // workers, 1)
+    start = lo + (worker % workers) * share
+    return start + (os.getpid() + next(_domain_counter)) % share
 
 
 @pytest.fixture
