@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -60,6 +61,95 @@ JOINTS = ("hip", "knee")
 JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEGS for joint in JOINTS)
 #: Mirror sign of each leg's hip-frame x axis in the base frame.
 MIRROR = np.array([1.0, -1.0])
+
+
+# -- what physics_step works on, as named structures numba compiles (typed tuples) ----------
+class StateArrays(NamedTuple):
+    """The evolving arrays physics_step updates in place (PlantState and its ContactState)."""
+
+    q: NDArray
+    qd: NDArray
+    pos: NDArray
+    vel: NDArray
+    acc: NDArray
+    roll: NDArray
+    roll_rate: NDArray
+    tau: NDArray
+    normal: NDArray
+    friction: NDArray
+    foot: NDArray
+    anchor: NDArray
+    anchored: NDArray
+    ever: NDArray
+    first_anchor: NDArray
+    slip_path: NDArray
+
+
+class ModelConstants(NamedTuple):
+    """Links [m], masses [kg], gravity [m/s^2], base mass [kg] and inertia [kg m^2], the mass
+    matrix constants (M11 = Ma + 2 Mc cos q2, M12 = Md + Mc cos q2, M22 = Me) [kg m^2], servo
+    gains and torque limit [N m], hip positions in the base frame (2,) complex [m]."""
+
+    L1: float
+    L2: float
+    m1: float
+    m2: float
+    g: float
+    mass: float
+    inertia: float
+    Ma: float
+    Mc: float
+    Md: float
+    Me: float
+    kp: float
+    kd: float
+    tmax: float
+    hip: NDArray
+
+
+class GroundModel(NamedTuple):
+    """Contact spring [N/m] and damper [N s/m], friction coefficients (B, 1), stick-phase
+    tangential spring and damper."""
+
+    k: float
+    b: float
+    mu_s: NDArray
+    mu_d: NDArray
+    k_t: float
+    b_t: float
+
+
+class TerrainArrays(NamedTuple):
+    """The Terrain's arrays (rlg_sim.terrain): ground lines, rotations, rough and deck."""
+
+    z0: NDArray
+    step_x: NDArray
+    step_height: NDArray
+    to_ground: NDArray
+    to_world: NDArray
+    has_rough: bool
+    has_deck: bool
+    rough_amp: NDArray
+    rough_k: NDArray
+    rough_phase: NDArray
+    deck_roll_amp: NDArray
+    deck_roll_omega: NDArray
+    deck_heave_amp: NDArray
+    deck_heave_omega: NDArray
+    deck_depth: NDArray
+
+
+class WindArrays(NamedTuple):
+    """Disturbance on the base (B,) each, applied when `on`: steady force [N] and moment
+    [N m], gust peaks, gust start and duration [s]."""
+
+    on: bool
+    force: NDArray
+    moment: NDArray
+    gust_force: NDArray
+    gust_moment: NDArray
+    gust_start: NDArray
+    gust_duration: NDArray
 
 
 @dataclass
@@ -97,6 +187,8 @@ class Plant:
 
     conditions: per-entry descent rate, friction and wind (default: the parameter file's,
     for every entry). `time` [s] counts the simulated time; the deck and the wind use it.
+    `model` holds the constants of the dynamics (ModelConstants: links, masses, mass matrix,
+    servo gains and torque limit).
     """
 
     def __init__(self, params: Params, terrain: Terrain | None = None, batch: int = 1,
@@ -115,24 +207,27 @@ class Plant:
         self.conditions = conditions
         self.time = 0.0
         c = conditions
-        self._mu = (c.mu_s.reshape(-1, 1).copy(), c.mu_d.reshape(-1, 1).copy())
-        self._wind = (c.wind_force, c.wind_moment, c.gust_force, c.gust_moment, c.gust_start,
-                      c.gust_duration)
         self._has_wind = bool(np.any(c.wind_force != 0) or np.any(c.wind_moment != 0)
                               or np.any(c.gust_force != 0) or np.any(c.gust_moment != 0))
+        self._wind = WindArrays(self._has_wind, c.wind_force, c.wind_moment, c.gust_force,
+                                c.gust_moment, c.gust_start, c.gust_duration)
+        g = params.ground
+        self._ground = GroundModel(g.k, g.b, c.mu_s.reshape(-1, 1).copy(),
+                                   c.mu_d.reshape(-1, 1).copy(), g.k_t, g.b_t)
+        t = terrain
+        self._terrain = TerrainArrays(
+            t.z0, t.step_x, t.step_height, t.to_ground, t.to_world, t.has_rough, t.has_deck,
+            t.rough_amp, t.rough_k, t.rough_phase, t.deck_roll_amp, t.deck_roll_omega,
+            t.deck_heave_amp, t.deck_heave_omega, t.deck_depth)
         leg, base = params.leg, params.base
         m1, m2, L1, L2 = leg.m1, leg.m2, leg.L1, leg.L2
-        # Mass matrix constants: M11 = a + 2 c cos(q2), M12 = d + c cos(q2), M22 = e.
-        self._Ma = (m1 + m2) * L1 * L1 + m2 * L2 * L2 + leg.armature
-        self._Mc = m2 * L1 * L2
-        self._Md = m2 * L2 * L2
-        self._Me = m2 * L2 * L2 + leg.armature
         self._hip = np.array([-base.length / 2, base.length / 2], dtype=complex)
         pid = params.joint_pid
-        self._consts = (
-            leg.L1, leg.L2, leg.m1, leg.m2, leg.g, base.mass, base.inertia,
-            self._Ma, self._Mc, self._Md, self._Me, pid.kp, pid.kd, pid.max_torque,
-        )
+        self.model = ModelConstants(
+            L1, L2, m1, m2, leg.g, base.mass, base.inertia,
+            Ma=(m1 + m2) * L1 * L1 + m2 * L2 * L2 + leg.armature, Mc=m2 * L1 * L2,
+            Md=m2 * L2 * L2, Me=m2 * L2 * L2 + leg.armature,
+            kp=pid.kp, kd=pid.kd, tmax=pid.max_torque, hip=self._hip)
         self.state = self.initial_state(batch)
 
     # -- set-up -------------------------------------------------------------------------
@@ -186,19 +281,14 @@ class Plant:
         integral torque of the joint controllers [N m], (B, 2, 2); thrust: vertical rotor
         force on the base [N], (B,).
         """
-        p, s, t = self.params, self.state, self.terrain
-        c, g = s.contact, p.ground
+        s = self.state
+        c = s.contact
         physics_step(
             h, q_ref, qd_ref, tau_i, thrust,
-            s.q, s.qd, s.pos, s.vel, s.acc, s.roll, s.roll_rate,
-            s.tau, s.normal, s.friction, s.foot,
-            c.anchor, c.anchored, c.ever, c.first_anchor, c.slip_path,
-            t.z0, t.step_x, t.step_height, t.to_ground, t.to_world, self._hip, self._consts,
-            (g.k, g.b, self._mu[0], self._mu[1], g.k_t, g.b_t),
-            self.time, (t.has_rough, t.has_deck), (t.rough_amp, t.rough_k, t.rough_phase),
-            (t.deck_roll_amp, t.deck_roll_omega, t.deck_heave_amp, t.deck_heave_omega,
-             t.deck_depth),
-            self._has_wind, self._wind,
+            StateArrays(s.q, s.qd, s.pos, s.vel, s.acc, s.roll, s.roll_rate, s.tau, s.normal,
+                        s.friction, s.foot, c.anchor, c.anchored, c.ever, c.first_anchor,
+                        c.slip_path),
+            self.model, self._ground, self._terrain, self._wind, self.time,
         )
         self.time += h
 
@@ -248,45 +338,49 @@ def foot_kinematics(q, qd, pos, vel, roll, roll_rate, hip, L1, L2):  # pragma: n
 
 
 @njit(cache=True)
-def physics_step(h, q_ref, qd_ref, tau_i, thrust,
-                 q, qd, pos, vel, acc, roll, roll_rate, tau, normal, friction, foot,
-                 anchor, anchored, ever, first_anchor, slip_path,
-                 z0, step_x, step_height, to_ground, to_world, hip, consts,
-                 ground, t, flags, rough, deck, has_wind, wind):  # pragma: no cover - compiled
-    """One physics step of Plant.step on plain arrays; updates the state arrays in place.
+def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain, wind,
+                 t):  # pragma: no cover - compiled
+    """One physics step of Plant.step; updates the arrays of `state` in place.
 
-    ground: (k, b, mu_s (B, 1), mu_d (B, 1), k_t, b_t); t: time [s] at the step's start;
-    flags: (has_rough, has_deck); rough, deck: the Terrain arrays; wind: the Conditions'
-    wind arrays (B,), applied when has_wind.
+    state: StateArrays; model: ModelConstants; ground: GroundModel; terrain: TerrainArrays;
+    wind: WindArrays; t: time [s] at the step's start (the deck and the gust use it).
     """
-    L1, L2, m1, m2, g, mass, inertia, Ma, Mc, Md, Me, kp, kd, tmax = consts
-    foot_pos, foot_vel, r, f, k2 = foot_kinematics(q, qd, pos, vel, roll, roll_rate, hip, L1, L2)
+    s, tr = state, terrain
+    q, qd, pos, vel, acc, roll, roll_rate = s.q, s.qd, s.pos, s.vel, s.acc, s.roll, s.roll_rate
+    L1, L2, m1, m2, g = model.L1, model.L2, model.m1, model.m2, model.g
+    mass, inertia, Mc, Me = model.mass, model.inertia, model.Mc, model.Me
+    kp, kd = model.kp, model.kd
+    foot_pos, foot_vel, r, f, k2 = foot_kinematics(q, qd, pos, vel, roll, roll_rate, model.hip,
+                                                   L1, L2)
 
     # Ground contact (eq. 15-24): ground coordinates, forces, back to the world.
-    line = z0 + step_height * (foot_pos.real > step_x)
-    if flags[0] or flags[1]:
+    line = tr.z0 + tr.step_height * (foot_pos.real > tr.step_x)
+    if tr.has_rough or tr.has_deck:
         w, vw, to_world_local = ground_frame(
-            foot_pos, foot_vel, t, line, to_ground, to_world, flags[0], rough[0], rough[1],
-            rough[2], flags[1], deck[0], deck[1], deck[2], deck[3], deck[4])
+            foot_pos, foot_vel, t, line, tr.to_ground, tr.to_world, tr.has_rough, tr.rough_amp,
+            tr.rough_k, tr.rough_phase, tr.has_deck, tr.deck_roll_amp, tr.deck_roll_omega,
+            tr.deck_heave_amp, tr.deck_heave_omega, tr.deck_depth)
     else:
-        w = (foot_pos - 1j * line) * to_ground
-        vw = foot_vel * to_ground
-        to_world_local = to_world
-    fn, ff, _ = contact_kernel(w, vw, anchor, anchored, ever, first_anchor, slip_path,
-                               ground[0], ground[1], ground[2], ground[3], ground[4], ground[5])
+        w = (foot_pos - 1j * line) * tr.to_ground
+        vw = foot_vel * tr.to_ground
+        to_world_local = tr.to_world
+    fn, ff, _ = contact_kernel(w, vw, s.anchor, s.anchored, s.ever, s.first_anchor, s.slip_path,
+                               ground.k, ground.b, ground.mu_s, ground.mu_d, ground.k_t,
+                               ground.b_t)
     force = (ff + 1j * fn) * to_world_local  # (B, 2)
 
     # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
     a_base = (force.sum(axis=1) + 1j * (thrust - mass * g)) / mass
     moment_ccw = (r.conj() * force).imag.sum(axis=1)  # r_x F_y - r_y F_x
     roll_acc = -moment_ccw / inertia
-    if has_wind:
+    if wind.on:
         # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
-        since = t - wind[4]
-        inside = (since >= 0.0) & (since <= wind[5])
-        shape = np.where(inside, 0.5 * (1.0 - np.cos(2.0 * np.pi * since / wind[5])), 0.0)
-        a_base = a_base + (wind[0] + wind[2] * shape) / mass
-        roll_acc = roll_acc + (wind[1] + wind[3] * shape) / inertia
+        since = t - wind.gust_start
+        inside = (since >= 0.0) & (since <= wind.gust_duration)
+        shape = np.where(inside, 0.5 * (1.0 - np.cos(2.0 * np.pi * since / wind.gust_duration)),
+                         0.0)
+        a_base = a_base + (wind.force + wind.gust_force * shape) / mass
+        roll_acc = roll_acc + (wind.moment + wind.gust_moment * shape) / inertia
 
     # Legs: foot force and apparent gravity, rotated then mirrored into each hip frame.
     unrot = np.exp(1j * roll).reshape(-1, 1)
@@ -305,8 +399,8 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust,
     w2 = qd[..., 1]
     rhs1 = q1 + hcor * w2 * (2.0 * w1 + w2)
     rhs2 = q2 - hcor * w1 * w1
-    M11 = Ma + 2.0 * Mc * c2
-    M12 = Md + Mc * c2
+    M11 = model.Ma + 2.0 * Mc * c2
+    M12 = model.Md + Mc * c2
 
     # Joint servos, implicit in q and qd: tau = u - D qdd with
     # u = Kp (q_ref - q - h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2, saturated at
@@ -317,9 +411,9 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust,
     a2 = np.empty(M11.shape)
     for i in range(u.shape[0]):
         for leg in range(2):
-            a1[i, leg], a2[i, leg], tau[i, leg, 0], tau[i, leg, 1] = servo_solve(
+            a1[i, leg], a2[i, leg], s.tau[i, leg, 0], s.tau[i, leg, 1] = servo_solve(
                 M11[i, leg], M12[i, leg], Me, D, u[i, leg, 0], u[i, leg, 1],
-                rhs1[i, leg], rhs2[i, leg], tmax)
+                rhs1[i, leg], rhs2[i, leg], model.tmax)
 
     # Semi-implicit Euler.
     qd[..., 0] += h * a1
@@ -330,9 +424,9 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust,
     roll_rate += h * roll_acc
     roll += h * roll_rate
     acc[:] = a_base
-    normal[:] = fn
-    friction[:] = ff
-    foot[:] = foot_pos
+    s.normal[:] = fn
+    s.friction[:] = ff
+    s.foot[:] = foot_pos
 
 
 # -- the joint servos' torque limit: an exact solve of one leg's two joints ------------------

@@ -24,9 +24,8 @@ UNLEVELLED = PARAMS.with_overrides({"level_controller.kp_m_per_rad": 0.0,
 
 
 def _leg_mass_matrix(plant: Plant, q2: float) -> np.ndarray:
-    c = np.cos(q2)
-    return np.array([[plant._Ma + 2 * plant._Mc * c, plant._Md + plant._Mc * c],
-                     [plant._Md + plant._Mc * c, plant._Me]])
+    c, m = np.cos(q2), plant.model
+    return np.array([[m.Ma + 2 * m.Mc * c, m.Md + m.Mc * c], [m.Md + m.Mc * c, m.Me]])
 
 
 def test_saturating_landing_converges_with_the_step():
