@@ -59,7 +59,7 @@ def run(rate: float, seconds: float, workdir: Path, clock_rate: float,
     }))
     procs = start_nodes("sim", CONFIG, workdir / f"logs{int(rate)}",
                         extra={"sim_plant": ["--params-file", str(params), "-p",
-                                             "autostart:=false"],
+                                             "sim_plant:autostart:=false"],
                                "level_controller": ["--params-file", str(params)],
                                "touchdown_detector": ["--params-file", str(params)]})
     rclpy.init()

@@ -7,6 +7,8 @@
 
 /**:
   ros__parameters:
+    # Every node's callback dispatch: events (rclpy's EventsExecutor) or single.
+    executor: events
     gravity_m_s2: 9.81
     leg:                       # Table 1; masses concentrated at the link ends (Section II-A)
       m1_kg: 0.1               # upper link (hip-knee), mass at the knee
@@ -76,6 +78,33 @@
       effort_threshold_nm: 0.25
       effort_release_nm: 0.1
       debounce_s: 0.005
+
+touchdown_detector:
+  ros__parameters:
+    # The thresholds are touchdown.* above (rlg sim's detector is the same one).
+    watch_knees: true          # also watch the knees (the paper watches the hips)
+    # CHOICE: the in-flight baseline follows slow changes of the legs' holding torque (posture,
+    # thrust) over 0.2 s; a touchdown departs from it within milliseconds.
+    baseline_tau_s: 0.2
+    max_sample_gap_s: 0.1      # a longer gap in joint_states counts as this long
+    diagnostics_period_s: 1.0
+
+level_controller:
+  ros__parameters:
+    # The gains, the law, the posture and the link lengths are level_controller.*, posture.*
+    # and leg.* above (the same values rlg sim runs).
+    rate_hz: 200.0             # command rate while no IMU sample triggers one (trigger: timer)
+    imu_timeout_s: 0.05        # imu/data older than this stops the commands (10 samples)
+    reach_margin_m: 0.005      # foot targets stay this far inside the leg's reach
+    engage_on_touchdown: true
+    state_rate_hz: 200.0       # level_controller/state at most this often
+    # imu: each imu/data sample is answered by one command (least latency; rlg launch runs
+    # lockstep on it); timer: commands at rate_hz.
+    trigger: imu
+    # Simulation in lockstep (rlg launch sim sets it): answer each sample only once the
+    # detector's touchdown/state has caught up with it, waiting at most detector_timeout_s.
+    wait_for_detector: false
+    detector_timeout_s: 2.0
 
 sim_plant:
   ros__parameters:
@@ -161,6 +190,26 @@ sim_plant:
     # do not); from 0.5 ms halving changes every result by < 2 % (test_landing.py,
     # bench/bench_sim.py).
     physics_substeps: 2
+    # How the simulated gear runs as a node (not the model): rates on sim time, the clock.
+    real_time_factor: 1.0      # 0: as fast as the machine allows
+    joint_states_rate_hz: 200.0
+    truth_rate_hz: 200.0       # sim/* ground truth
+    imu_rate_hz: 0.0           # 0: imu_node's rate_hz below, as rlg sim
+    config_file: ""            # whose imu_node and servo_bridge sections; "": this file
+    lockstep: false            # rlg launch sim turns it on
+    lockstep_timeout_s: 2.0
+    steps_per_tick: 0          # 0: one IMU period per wall-timer tick
+    clock_rate_hz: 1000.0
+    imu_seed: 0
+    imu_frame_id: imu_link
+    command_timeout_s: 0.5     # as servo_bridge's watchdog
+    autostart: true
+    autostart_wait_s: 0.0
+    start_match_timeout_s: 10.0
+    # topics: joint_states and joint_commands; pty: emulated AX-18As for servo_bridge (their
+    # calibration is servo_bridge's section below)
+    servo_interface: topics
+    servo_link_path: /tmp/rlg_sim_servos
 
 imu_node:
   ros__parameters:
@@ -213,6 +262,11 @@ imu_node:
     frozen_after_reads: 50     # identical 14-byte samples in a row = frozen sensor
     reconnect_period_s: 1.0
     diagnostics_period_s: 1.0
+    # device: emulated only: the emulator's noise seed, attitude at rest and I2C error rate
+    emulated_seed: 0
+    emulated_roll_rad: 0.0
+    emulated_pitch_rad: 0.0
+    emulated_error_rate: 0.0
 
 servo_bridge:
   ros__parameters:

@@ -28,45 +28,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bags import MAX_CHUNK_BYTES, BagError, BagWriter, qos_from_rclpy
-from .ros_util import Param, StartupError, declare_parameters, run_node
+from .bags import BagError, BagWriter, qos_from_rclpy
+from .node_params import DEFAULT_BAG_TOPICS, node_params
+from .ros_util import StartupError, declare_parameters, run_node
 
-#: The topic contract of the node graph (relative names) plus /clock and the simulator's truth.
-DEFAULT_TOPICS = [
-    "imu/data_raw", "imu/data", "imu/roll", "imu/pitch",
-    "joint_states", "joint_commands", "diagnostics",
-    "touchdown", "touchdown/left", "touchdown/right",
-    "level_controller/state",
-    "sim/roll", "sim/base_pose", "sim/contact/left", "sim/contact/right", "sim/slip",
-    "/clock",
-]
+#: The topic contract of the node graph (relative names) plus /clock and the truth.
+DEFAULT_TOPICS = DEFAULT_BAG_TOPICS
 
-
-def _check_topics(value: list[str]) -> str | None:
-    if not value or any(not t or t.strip() != t for t in value):
-        return "expected a non-empty list of topic names"
-    return None
-
-
-PARAMS = (
-    Param("output_dir", "bags", "directory the bag directory is created in", dynamic=False),
-    Param("bag_name", "", "bag directory name; empty: rlg_YYYYMMDD-HHMMSS. Must not exist",
-          dynamic=False),
-    Param("topics", DEFAULT_TOPICS, "topics to record (relative names resolve in the node's "
-          "namespace)", check=_check_topics, dynamic=False),
-    Param("discovery_period_s", 0.5, "how often the graph is queried for new topics [s]",
-          lo=0.05, hi=10.0, dynamic=False),
-    Param("flush_period_s", 0.25, "chunks are closed and synced at this period; a crash loses "
-          "at most this much [s]", lo=0.01, hi=60.0),
-    Param("chunk_size_bytes", MAX_CHUNK_BYTES, "a chunk is closed when it reaches this size",
-          lo=1024, hi=MAX_CHUNK_BYTES, dynamic=False),
-    Param("compression", "none", "MCAP chunk compression", choices=("none", "zstd"),
-          dynamic=False),
-    Param("fsync", True, "sync each flushed chunk to the disk (survives power loss)",
-          dynamic=False),
-    Param("queue_depth", 1000, "history depth of each subscription [messages]",
-          lo=1, hi=100000, dynamic=False),
-)
+PARAMS = node_params("bag_recorder")
 
 
 def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:

@@ -44,98 +44,16 @@ from rlg_nodes.drivers.mpu6050 import (
     WhoAmIError,
 )
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.node_params import node_params
+from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.sim_imu import (
     CALIBRATED_BIAS_STD_RAD_S,
-    LANDING_Q_BIAS_RAD2_PER_S3,
-    LANDING_R_MEASURE_RAD2,
 )
 from rlg_sim.tilt_filter import (
-    CLASSIC_Q_ANGLE_RAD2_PER_S,
     TiltEstimator,
 )
 
-AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
-
-
-def _one_of(allowed: tuple[int, ...]) -> Any:
-    def check(value: Any) -> str | None:
-        if value not in allowed:
-            return "expected one of " + ", ".join(map(str, allowed))
-        return None
-    return check
-
-
-def _vec3_check(value: Any) -> str | None:
-    return None if len(value) == 3 else "expected 3 values (x, y, z)"
-
-
-def _path_check(value: str) -> str | None:
-    return None if value == "" or value.startswith("/dev/") else "expected '' or a /dev/ path"
-
-
-PARAMS = [
-    Param("device", "i2c", "i2c: the chip on /dev/i2c-N; emulated: the register-level emulator",
-          choices=("i2c", "emulated"), dynamic=False),
-    Param("i2c_bus", 1, "I2C bus number (/dev/i2c-<n>)", lo=0, hi=255, dynamic=False),
-    Param("i2c_device_path", "", "I2C device path; overrides i2c_bus when not empty",
-          check=_path_check, dynamic=False),
-    Param("i2c_address", 0x68, "7-bit address: 104 (0x68, AD0 low) or 105 (0x69, AD0 high)",
-          lo=0x68, hi=0x69, dynamic=False),
-    Param("accept_clone", False, "accept boards whose WHO_AM_I is a known clone id (0x98)",
-          dynamic=False),
-    Param("accel_range_g", 8, "accelerometer full scale, g", check=_one_of((2, 4, 8, 16))),
-    Param("gyro_range_dps", 500, "gyroscope full scale, deg/s",
-          check=_one_of((250, 500, 1000, 2000))),
-    Param("dlpf_cfg", 2, "digital low-pass filter setting 0..6 (2: 94 Hz accel, 98 Hz gyro)",
-          lo=0, hi=6),
-    Param("sample_rate_div", 0, "chip output rate = 1 kHz / (1 + div) (8 kHz for DLPF 0)",
-          lo=0, hi=255),
-    Param("rate_hz", 200.0, "read and publish rate, Hz", lo=1.0, hi=1000.0),
-    Param("frame_id", "imu_link", "frame of the published messages",
-          check=lambda v: None if v else "expected a non-empty frame name"),
-    Param("mount_forward_axis", "+x", "sensor axis along the base's x (forward, roll axis)",
-          choices=AXES),
-    Param("mount_up_axis", "+z", "sensor axis along the base's z (up)", choices=AXES),
-    Param("filter_q_angle_rad2_per_s", CLASSIC_Q_ANGLE_RAD2_PER_S,
-          "Kalman angle process noise, rad^2/s", lo=1e-15, hi=1.0),
-    Param("filter_q_bias_rad2_per_s3", LANDING_Q_BIAS_RAD2_PER_S3,
-          "Kalman gyro-bias process noise, rad^2/s^3", lo=1e-15, hi=1.0),
-    Param("filter_r_measure_rad2", LANDING_R_MEASURE_RAD2,
-          "Kalman accelerometer-angle variance, rad^2", lo=1e-12, hi=10.0),
-    Param("filter_r_rate_hz", 200.0, "sample rate filter_r_measure_rad2 applies at, Hz: the "
-          "per-sample variance scales with the actual rate so the filter behaves the same at "
-          "any rate_hz (0: per sample, the classic filter)", lo=0.0, hi=10000.0),
-    Param("filter_trust_full_below", 0.1, "accelerometer fully trusted below this | |a|-g |/g",
-          lo=0.0, hi=1.0),
-    Param("filter_trust_none_above", 0.2, "accelerometer ignored above this | |a|-g |/g",
-          lo=0.001, hi=2.0),
-    Param("accel_noise_density_mps2_per_sqrt_hz", regs.ACCEL_NOISE_DENSITY_MPS2_PER_SQRT_HZ,
-          "accelerometer noise density for the covariances, m/s^2/sqrt(Hz)", lo=0.0, hi=1.0),
-    Param("gyro_noise_density_rad_s_per_sqrt_hz", regs.GYRO_NOISE_DENSITY_RAD_S_PER_SQRT_HZ,
-          "gyroscope noise density for the covariances, rad/s/sqrt(Hz)", lo=0.0, hi=1.0),
-    Param("accel_offset_mps2", [0.0, 0.0, 0.0],
-          "accelerometer offset measured once on a level bench (sensor axes), m/s^2",
-          lo=-5.0, hi=5.0, check=_vec3_check),
-    Param("calibration_samples", 500, "stationary gyro calibration window (0: none)",
-          lo=0, hi=100000),
-    Param("calibration_attempts", 10, "calibration windows tried before giving up",
-          lo=1, hi=1000),
-    Param("calibration_max_gyro_std_rad_s", 0.01, "window rejected above this gyro std, rad/s",
-          lo=1e-6, hi=1.0),
-    Param("calibration_max_accel_std_mps2", 0.2, "window rejected above this accel std, m/s^2",
-          lo=1e-4, hi=10.0),
-    Param("read_retries", 2, "repeats of a failed I2C transfer", lo=0, hi=10),
-    Param("frozen_after_reads", 50, "identical samples in a row that mean a frozen sensor",
-          lo=2, hi=100000),
-    Param("reconnect_period_s", 1.0, "retry period for a missing sensor, s", lo=0.05, hi=60.0),
-    Param("diagnostics_period_s", 1.0, "diagnostics publish period, s", lo=0.1, hi=60.0),
-    Param("emulated_seed", 0, "emulator noise seed", lo=0, hi=2**31 - 1, dynamic=False),
-    Param("emulated_roll_rad", 0.0, "emulated base roll at rest, rad", lo=-1.5, hi=1.5),
-    Param("emulated_pitch_rad", 0.0, "emulated base pitch at rest, rad", lo=-1.5, hi=1.5),
-    Param("emulated_error_rate", 0.0, "fraction of emulated transfers failing with EIO",
-          lo=0.0, hi=1.0),
-]
+PARAMS = node_params("imu_node")
 
 _FILTER_KEYS = ("filter_q_angle_rad2_per_s", "filter_q_bias_rad2_per_s3", "filter_r_measure_rad2",
                 "filter_r_rate_hz", "filter_trust_full_below", "filter_trust_none_above")
@@ -434,6 +352,9 @@ class ImuNode(Node):
 
     @staticmethod
     def _cross_check(p: dict[str, Any]) -> str | None:
+        path = p["i2c_device_path"]
+        if path and not path.startswith("/dev/"):
+            return f"i2c_device_path = {path!r}: expected '' or a /dev/ path"
         if p["mount_forward_axis"][1] == p["mount_up_axis"][1]:
             return (f"mount_forward_axis = {p['mount_forward_axis']!r} and mount_up_axis = "
                     f"{p['mount_up_axis']!r} name the same sensor axis; expected two different")

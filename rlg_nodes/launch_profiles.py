@@ -25,7 +25,7 @@ class NodeSpec:
     use_sim_time: bool = False
     parameters: dict[str, Any] = field(default_factory=dict)
     #: a parameter that is given the parameter file's own path (sim_plant reads the imu_node
-    #: section from it, as rlg sim does)
+    #: and servo_bridge sections from it, as rlg sim and servo_bridge do)
     params_file_parameter: str | None = None
 
     def launch_parameters(self, params_file: Any = None) -> dict[str, Any]:
@@ -40,7 +40,7 @@ SIM = (
     # The clock starts once the detector and the controller are connected (`ros2 launch`
     # has no step to call sim/start; `rlg launch` calls it itself, with autostart off).
     NodeSpec("sim_plant", "rlg_nodes.sim_plant", parameters={"autostart_wait_s": 30.0},
-             params_file_parameter="imu_config_file"),
+             params_file_parameter="config_file"),
     NodeSpec("touchdown_detector", "rlg_nodes.touchdown_detector", use_sim_time=True),
     NodeSpec("level_controller", "rlg_nodes.level_controller", use_sim_time=True),
 )
@@ -90,15 +90,26 @@ def environment(name: str, base: dict[str, str] | None = None) -> dict[str, str]
     return env
 
 
+def override(node: str, key: str, value: Any) -> list[str]:
+    """`-p` arguments that set `key` on `node` over a parameter file.
+
+    Named for the node: ROS 2 applies a node's own section of a --params-file after global
+    `-p key:=value` overrides, so only `-p node:key:=value` (after the file) wins."""
+    text = str(value).lower() if isinstance(value, bool) else value
+    return ["-p", f"{node}:{key}:={text}"]
+
+
 def command(spec: NodeSpec, params_file: Path, extra: list[str] | None = None) -> list[str]:
-    """argv that runs the node from this Python environment with the parameter file."""
+    """argv that runs the node from this Python environment with the parameter file, the
+    profile's parameters over it, then `extra`."""
     args = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(params_file)]
+    values = dict(spec.parameters)
     if spec.use_sim_time:
-        args += ["-p", "use_sim_time:=true"]
-    for key, value in spec.parameters.items():
-        args += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
+        values["use_sim_time"] = True
     if spec.params_file_parameter is not None:
-        args += ["-p", f"{spec.params_file_parameter}:={Path(params_file).absolute()}"]
+        values[spec.params_file_parameter] = Path(params_file).absolute()
+    for key, value in values.items():
+        args += override(spec.executable, key, value)
     return args + (extra or [])
 
 

@@ -22,19 +22,22 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool
 
-from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_nodes.touchdown_detector import LATCHED_QOS
-from rlg_sim.config import LEVEL_LAWS
+from rlg_nodes.node_params import node_params
+from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
+from rlg_nodes.touchdown_detector import STATE_LABELS as DETECTOR_LABELS
 from rlg_sim.controllers import LevelController
 from rlg_sim.params import LegParams, LevelParams
 from rlg_sim.plant import JOINT_NAMES
@@ -45,41 +48,7 @@ HIPS = ("left_hip", "right_hip")
 STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m",
                 "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active", "clamped")
 
-PARAMS = [
-    Param("level_controller.kp_m_per_rad", 0.1432394, "proportional gain, m/rad",
-          lo=0.0, hi=100.0),
-    Param("level_controller.ki_m_per_rad_s", 1.432394, "integral gain, m/(rad s)",
-          lo=0.0, hi=1000.0),
-    Param("level_controller.max_height_change_m", 0.04, "clamp of the height change, m",
-          lo=1e-4, hi=1.0),
-    Param("level_controller.law", "pi", "pi: the paper's eq. 25 on the roll; pi_rate_load adds "
-          "rate_gain * the gyro's roll rate (imu/data) and load_gain * the low-passed "
-          "difference of the hip efforts (joint_states)", choices=LEVEL_LAWS, dynamic=False),
-    Param("level_controller.rate_gain_m_per_rad_s", 0.01, "pi_rate_load: roll-rate gain, "
-          "m/(rad/s)", lo=0.0, hi=10.0),
-    Param("level_controller.load_gain_m_per_nm", 0.005, "pi_rate_load: hip-load balance gain, "
-          "m/(N m)", lo=0.0, hi=10.0),
-    Param("level_controller.load_filter_s", 0.02, "pi_rate_load: low-pass time constant of "
-          "the hip efforts, s", lo=0.0, hi=1.0),
-    Param("posture.foot_x_m", -0.05, "descent posture: foot x in the hip frame, m",
-          lo=-1.0, hi=1.0, dynamic=False),
-    Param("posture.foot_y_m", -0.15, "descent posture: foot y in the hip frame (< 0), m",
-          lo=-1.0, hi=-1e-3, dynamic=False),
-    Param("leg.l1_m", 0.0935, "upper link length, m", lo=1e-3, hi=10.0, dynamic=False),
-    Param("leg.l2_m", 0.1045, "lower link length, m", lo=1e-3, hi=10.0, dynamic=False),
-    Param("rate_hz", 200.0, "command rate, Hz", lo=1.0, hi=2000.0),
-    Param("imu_timeout_s", 0.05, "imu/data older than this stops the commands, s",
-          lo=1e-3, hi=10.0),
-    Param("reach_margin_m", 0.005, "foot targets stay this far inside the reach, m",
-          lo=0.0, hi=0.05),
-    Param("engage_on_touchdown", True, "switch on when touchdown turns true"),
-    Param("state_rate_hz", 200.0, "level_controller/state publish rate at most, Hz",
-          lo=1.0, hi=2000.0),
-    Param("trigger", "imu", "imu: a command (descent posture or levelling) answers each "
-          "imu/data sample, for the least latency, and the rate_hz timer only holds the "
-          "posture and watches for a stale IMU while no samples arrive; timer: commands at "
-          "rate_hz", choices=("imu", "timer")),
-]
+PARAMS = node_params("level_controller")
 
 
 def roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -114,12 +83,20 @@ class LevelControllerNode(Node):
         self.roll_header_stamp = None
         self.missed_periods = 0
         self._next_state = -math.inf
-        self.last_tick: float | None = None
+        self.last_tick: float | None = None  # node clock of the last timer command
+        self.last_sample_stamp: float | None = None  # stamp of the last sample answered
         self.status = "waiting for imu/data"
         self.refused = 0
         self.js_refused = 0
         self.clamped_ticks = 0
         self.commands_sent = 0
+        # wait_for_detector: the detector's and joint_states' newest stamps [s], and the IMU
+        # sample waiting for them (since when, wall clock)
+        self.detector_stamp: float | None = None
+        self.js_stamp: float | None = None
+        self._pending_since: float | None = None
+        self.detector_waits = 0
+        self.detector_timeouts = 0
 
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", 10)
         self.pub_state = self.create_publisher(Float64MultiArray, "level_controller/state", 10)
@@ -129,6 +106,11 @@ class LevelControllerNode(Node):
         if p["level_controller.law"] == "pi_rate_load":  # the load term reads the hips
             self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                      qos_profile_sensor_data)
+        if p["wait_for_detector"]:
+            self.create_subscription(Float64MultiArray, "touchdown/state",
+                                     self._on_detector_state, STATE_QOS)
+            # wall clock: in lockstep the sim clock stands still while we wait
+            self.create_timer(0.01, self._check_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_service(SetBool, "level_controller/enable", self._on_enable)
         self.timer = self.create_timer(1.0 / p["rate_hz"], self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -184,7 +166,52 @@ class LevelControllerNode(Node):
         self.roll_header_stamp = msg.header.stamp
         self.roll_time = self._now()
         if self.p["trigger"] == "imu":
-            self._step()
+            if self.p["wait_for_detector"] and not self._caught_up():
+                self._pending_since = time.monotonic()  # answered in _release
+                self.detector_waits += 1
+                return
+            self._pending_since = None
+            self._step(sample=True)
+
+    def _caught_up(self) -> bool:
+        """wait_for_detector: the detector (and, for pi_rate_load, joint_states) have reached
+        the newest IMU sample's time."""
+        t = self.roll_stamp - 1e-9
+        done = self.detector_stamp is not None and self.detector_stamp >= t
+        if self.p["level_controller.law"] == "pi_rate_load":
+            done = done and self.js_stamp is not None and self.js_stamp >= t
+        return done
+
+    def _release(self) -> None:
+        if self._pending_since is not None and self._caught_up():
+            self._pending_since = None
+            self._step(sample=True)
+
+    def _check_wait(self) -> None:
+        """A sample waiting longer than detector_timeout_s is answered without the detector."""
+        if (self._pending_since is not None
+                and time.monotonic() - self._pending_since > self.p["detector_timeout_s"]):
+            self._pending_since = None
+            self.detector_timeouts += 1
+            self.warn.warning("detector", "no touchdown/state for the IMU sample within "
+                              f"detector_timeout_s = {self.p['detector_timeout_s']:g} s: "
+                              "answering without it")
+            self._step(sample=True)
+
+    def _on_detector_state(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) != len(DETECTOR_LABELS) or not all(math.isfinite(v) for v in msg.data):
+            return self._refuse_detector(f"expected {len(DETECTOR_LABELS)} finite values "
+                                         f"({', '.join(DETECTOR_LABELS)}), got "
+                                         f"{list(msg.data)}")
+        sec, nanosec, touchdown = msg.data[0], msg.data[1], msg.data[2]
+        self.detector_stamp = sec + 1e-9 * nanosec
+        if touchdown > 0.5:
+            self._on_touchdown(Bool(data=True))
+        self._release()
+
+    def _refuse_detector(self, why: str) -> None:
+        self.refused += 1
+        self.warn.warning("refused_detector", f"touchdown/state refused: {why}")
 
     def _on_joint_states(self, msg: JointState) -> None:
         index = {n: i for i, n in enumerate(msg.name)}
@@ -196,6 +223,8 @@ class LevelControllerNode(Node):
         if not all(math.isfinite(e) for e in effort):
             return self._refuse_js(f"hip efforts {effort} are not finite")
         self.hip_effort = np.array([effort])
+        self.js_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self._release()
 
     def _refuse_js(self, why: str) -> None:
         self.js_refused += 1
@@ -226,12 +255,22 @@ class LevelControllerNode(Node):
                 return
         self._step()
 
-    def _step(self) -> None:
+    def _step(self, sample: bool = False) -> None:
+        """One command. sample: it answers the newest IMU sample, and the law's time step is
+        the time between the samples' stamps (not between their arrivals: on sim time the
+        node's /clock may lag the samples, and a landing in lockstep must not depend on it)."""
         now = self._now()
-        dt = 0.0 if self.last_tick is None else max(now - self.last_tick, 0.0)
-        if dt > 1.5 / self.p["rate_hz"]:
-            self.missed_periods += 1
-        self.last_tick = now
+        if sample:
+            last = self.last_sample_stamp
+            dt = 0.0 if last is None else max(self.roll_stamp - last, 0.0)
+            if dt > self.p["imu_timeout_s"]:
+                dt = 0.0  # samples resume after a gap: the law does not integrate over it
+            self.last_sample_stamp = self.roll_stamp
+        else:
+            dt = 0.0 if self.last_tick is None else max(now - self.last_tick, 0.0)
+            if dt > 1.5 / self.p["rate_hz"]:
+                self.missed_periods += 1
+            self.last_tick = now
         active = bool(self.lc.active[0])
         fresh = self.roll_time is not None and now - self.roll_time <= self.p["imu_timeout_s"]
         if active and not fresh:
@@ -278,6 +317,8 @@ class LevelControllerNode(Node):
             ("missed_periods", self.missed_periods),
             ("imu_refused", self.refused), ("joint_states_refused", self.js_refused),
             ("clamped_ticks", self.clamped_ticks),
+            ("detector_waits", self.detector_waits),
+            ("detector_timeouts", self.detector_timeouts),
             ("height_change_m", f"{float(self.lc.y_inc[0]):.5f}"))]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()

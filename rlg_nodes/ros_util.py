@@ -1,20 +1,21 @@
 """What every rlg node shares: the main() skeleton and validated parameter declarations.
 
-Nodes declare their parameters through :func:`declare_parameters` with a :class:`Param` each
-(default, unit in the name, description, range or choices, optional extra check). A value out
-of range stops start-up with the parameter name and the allowed range; at run time
-(`ros2 param set`) a bad value is refused with the same reason and the old value stays.
+Nodes declare their parameters through :func:`declare_parameters` from the parameter table
+(rlg_nodes.node_params.node_params: default, unit, description, range or choices, read-only
+unless dynamic). A value out of range stops start-up with the parameter name and the allowed
+range; at run time (`ros2 param set`) a bad value is refused with the same reason and the old
+value stays; a read-only one is refused by ROS.
 """
 
 from __future__ import annotations
 
+import difflib
 import gc
 import math
 import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -34,7 +35,8 @@ from rclpy.executors import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from rlg_sim.config import EXECUTORS
+from rlg_nodes.node_params import EXECUTOR, all_params
+from rlg_sim.param_table import ParamDef
 
 
 class ThrottledLog:
@@ -71,73 +73,30 @@ class StartupError(RuntimeError):
     """A node cannot start (bad parameter, missing hardware); the message says why."""
 
 
-@dataclass(frozen=True)
-class Param:
-    """One node parameter: name, default (its type is the parameter's type) and constraints.
-
-    lo/hi bound numbers (inclusive); choices bound strings; check(value) returns an error
-    message or None for anything the range cannot express. dynamic=False makes it read-only.
-    """
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: tuple[str, ...] = ()
-    check: Callable[[Any], str | None] | None = None
-    dynamic: bool = True
-
-    def allowed(self) -> str:
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        if self.lo is not None or self.hi is not None:
-            lo = "-inf" if self.lo is None else f"{self.lo:g}"
-            hi = "inf" if self.hi is None else f"{self.hi:g}"
-            return f"a finite value in [{lo}, {hi}]"
-        return f"a {type(self.default).__name__}"
-
-    def error(self, value: Any) -> str | None:
-        """Why `value` is not acceptable, or None."""
-        values = value if isinstance(value, list | tuple) else [value]
-        for v in values:
-            if isinstance(v, float) and not math.isfinite(v):
-                return f"{self.name} = {value!r}: expected {self.allowed()}"
-            numeric = isinstance(v, int | float) and not isinstance(v, bool)
-            below = numeric and self.lo is not None and v < self.lo
-            above = numeric and self.hi is not None and v > self.hi
-            if below or above:
-                return f"{self.name} = {value!r}: out of range, expected {self.allowed()}"
-            if self.choices and v not in self.choices:
-                return f"{self.name} = {value!r}: expected {self.allowed()}"
-        if self.check is not None:
-            why = self.check(value)
-            if why:
-                return f"{self.name} = {value!r}: {why}"
-        return None
-
-    def descriptor(self) -> ParameterDescriptor:
-        d = ParameterDescriptor(
-            name=self.name,
-            description=self.description,
-            read_only=not self.dynamic,
-            additional_constraints=self.allowed(),
-        )
-        scalar = self.default
-        if isinstance(scalar, bool):
-            return d
-        if isinstance(scalar, float) and (self.lo is not None and self.hi is not None):
-            d.floating_point_range = [
-                FloatingPointRange(from_value=float(self.lo), to_value=float(self.hi), step=0.0)
-            ]
-        elif isinstance(scalar, int) and (self.lo is not None and self.hi is not None):
-            d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi), step=1)]
+def descriptor(p: ParamDef) -> ParameterDescriptor:
+    """The ROS descriptor of a table entry: description with unit, read-only unless dynamic,
+    the allowed values in words, and the numeric range of a scalar with both ends finite
+    (ROS ranges are closed: an open end is refused by the entry's own check on set)."""
+    d = ParameterDescriptor(
+        name=p.name,
+        description=p.description,
+        read_only=not p.dynamic,
+        additional_constraints=p.allowed(),
+    )
+    if p.kind not in ("float", "int") or p.choices or not (
+            math.isfinite(p.lo) and math.isfinite(p.hi)):
         return d
+    if p.kind == "float":
+        d.floating_point_range = [
+            FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi), step=0.0)]
+    else:
+        d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=1)]
+    return d
 
 
 def declare_parameters(
     node: Node,
-    params: Sequence[Param],
+    params: Sequence[ParamDef],
     on_change: Callable[[dict[str, Any]], str | None] | None = None,
 ) -> dict[str, Any]:
     """Declare and validate `params` on `node`; return {name: value}.
@@ -150,7 +109,7 @@ def declare_parameters(
     values: dict[str, Any] = {}
     for p in params:
         try:
-            node.declare_parameter(p.name, p.default, p.descriptor())
+            node.declare_parameter(p.name, p.default, descriptor(p))
         except Exception as exc:  # rclpy raises several types for a bad override
             raise StartupError(f"parameter {exc}; expected {p.allowed()}") from exc
         value = node.get_parameter(p.name).value
@@ -179,11 +138,6 @@ def declare_parameters(
     return values
 
 
-#: Every node's `executor` parameter (declared by run_node).
-EXECUTOR = Param(
-    "executor", "events", "callback dispatch: events (rclpy's EventsExecutor: no wait set "
-    "rebuilt per wake-up; at 500 Hz about half the CPU and a third of the loop latency) or "
-    "single (rclpy's SingleThreadedExecutor)", choices=EXECUTORS, dynamic=False)
 
 
 def make_executor(kind: str, context: Context | None = None) -> Executor:
@@ -234,10 +188,30 @@ def spin_guarded(node: Node, executor: Executor,
     return errors
 
 
+def unknown_parameters(node: Node) -> str | None:
+    """Why the parameters given to `node` (files, -p) hold a key nothing reads, or None.
+
+    A key is known when this node declares it, when another node of the suite does (a file's
+    `/**` section reaches every node), or when ROS itself reads it (qos_overrides.*). The
+    message names the key and the closest one this node declares."""
+    # rclpy keeps what the files and -p gave the node here, declared or not (no public API)
+    given = sorted(getattr(node, "_parameter_overrides", {}))
+    known = set(node._parameters) | {key for (_, key) in all_params()}
+    for key in given:
+        if key in known or key.startswith("qos_overrides."):
+            continue
+        close = difflib.get_close_matches(key, list(node._parameters), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        return (f"unknown parameter {key!r}: {node.get_name()} does not declare it and no "
+                f"node of the suite reads it{hint}")
+    return None
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """init, build the node, spin; on Ctrl-C / SIGTERM destroy the node and shut down.
 
-    A node whose construction raises StartupError logs the reason and exits with status 2.
+    A node whose construction raises StartupError, or that was given a parameter no node of
+    the suite reads (a typo), logs the reason and exits with status 2.
     Nodes that own hardware close it in their destroy_node(). The node's `executor`
     parameter picks the executor; a callback that raises does not stop it (spin_guarded).
     """
@@ -248,6 +222,9 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     try:
         node = make_node()
         kind = declare_parameters(node, [EXECUTOR])[EXECUTOR.name]
+        why = unknown_parameters(node)
+        if why:  # a typo in the file would otherwise be ignored silently
+            raise StartupError(why)
         executor = make_executor(kind, node.context)
         executor.add_node(node)
         # Also warms rclpy's logging path: its first call scans every loaded module (tens of

@@ -40,88 +40,21 @@ from std_srvs.srv import SetBool, Trigger
 
 from rlg_nodes.drivers import ax18_table as t
 from rlg_nodes.drivers.dynamixel_bus import (
-    SDK_BAUD_RATES,
     BusConfig,
     BusError,
     DynamixelBus,
     StartupCheckError,
     result_name,
 )
-from rlg_nodes.drivers.servo_supervisor import FAULT_ACTIONS, SafetyConfig, Supervisor
-from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
+from rlg_nodes.node_params import node_params
+from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 
 JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 _N = len(JOINT_NAMES)
 
 
-def _per_joint(value: Any) -> str | None:
-    if len(value) != _N:
-        return f"expected {_N} values, one per joint ({', '.join(JOINT_NAMES)})"
-    return None
-
-
-def _directions(value: Any) -> str | None:
-    if len(value) != _N:
-        return f"expected {_N} values, one per joint ({', '.join(JOINT_NAMES)})"
-    if any(v not in (1, -1) for v in value):
-        return "each direction must be 1 or -1"
-    return None
-
-
-def _ids(value: Any) -> str | None:
-    if len(value) != _N:
-        return f"expected {_N} ids in joint order ({', '.join(JOINT_NAMES)})"
-    if len(set(value)) != _N:
-        return "ids must be unique"
-    return None
-
-
-def _baud(value: Any) -> str | None:
-    return None if value in SDK_BAUD_RATES else (
-        "not a rate dynamixel_sdk accepts: " + ", ".join(map(str, SDK_BAUD_RATES)))
-
-
-PARAMS = (
-    Param("port", "/dev/ttyUSB0", "serial device of the servo bus (U2D2, USB2Dynamixel, "
-          "FTDI to ArbotiX-M pass-through)", dynamic=False),
-    Param("baud_rate", 1_000_000, "bus baud rate [bit/s]", lo=9600, hi=4_000_000,
-          check=_baud, dynamic=False),
-    Param("servo_ids", [1, 2, 3, 4], "servo ids in joint order left_hip, left_knee, right_hip,"
-          " right_knee", lo=0, hi=252, check=_ids, dynamic=False),
-    Param("zero_offsets_rad", [0.0] * _N, "servo angle [rad] (0 at tick 512) where each joint "
-          "reads 0", lo=-2.7, hi=2.7, check=_per_joint, dynamic=False),
-    Param("directions", [1] * _N, "+1 or -1 per joint: joint = direction (servo - offset)",
-          check=_directions, dynamic=False),
-    Param("lower_limits_rad", [-2.5] * _N, "lower joint limits [rad], joint frame",
-          lo=-7.0, hi=7.0, check=_per_joint, dynamic=False),
-    Param("upper_limits_rad", [2.5] * _N, "upper joint limits [rad], joint frame",
-          lo=-7.0, hi=7.0, check=_per_joint, dynamic=False),
-    Param("rate_hz", 100.0, "cycle rate: read all servos, write goals, publish", lo=1.0,
-          hi=500.0),
-    Param("return_delay_us", 0, "return delay written to every servo [us]", lo=0, hi=508,
-          dynamic=False),
-    Param("torque_limit_fraction", 1.0, "torque limit written to every servo, share of the "
-          "stall torque", lo=0.05, hi=1.0, dynamic=False),
-    Param("stall_torque_nm", t.STALL_TORQUE_NM, "stall torque [N m] that scales the load "
-          "register to effort", lo=0.1, hi=10.0, dynamic=False),
-    Param("retries", 1, "extra attempts per failed transaction", lo=0, hi=5, dynamic=False),
-    Param("comm_fault_timeout_s", 0.5, "no reply from a servo this long is a comm fault",
-          lo=0.01, hi=10.0, dynamic=False),
-    Param("latency_timer_ms", 16, "dynamixel_sdk LATENCY_TIMER: only scales the SDK's reply "
-          "timeout (2 L + 2 ms); lower it once the adapter's latency timer is 1 ms",
-          lo=1, hi=255, dynamic=False),
-    Param("command_timeout_s", 0.5, "watchdog: no joint_commands this long -> hold present "
-          "positions", lo=0.01, hi=60.0),
-    Param("tracking_tolerance_rad", 0.1, "a joint farther than this from its setpoint ...",
-          lo=0.005, hi=1.0),
-    Param("tracking_timeout_s", 1.0, "... for longer than this (plus the travel time at its "
-          "speed limit) is a tracking fault", lo=0.05, hi=30.0),
-    Param("fault_action", "relax", "after a fault: relax = torque off, hold = keep the "
-          "present positions", choices=FAULT_ACTIONS),
-    Param("torque_on_start", True, "enable torque (holding the present positions) after the "
-          "start-up checks", dynamic=False),
-    Param("diagnostics_rate_hz", 2.0, "diagnostics publish rate", lo=0.1, hi=50.0),
-)
+PARAMS = node_params("servo_bridge")
 
 
 class ServoBridge(Node):
@@ -133,12 +66,7 @@ class ServoBridge(Node):
         p = declare_parameters(self, PARAMS, self._on_change)
         self.p = p
         try:
-            self.joints = t.JointMap([
-                t.JointCalibration(name, p["servo_ids"][k], p["zero_offsets_rad"][k],
-                                   p["directions"][k], p["lower_limits_rad"][k],
-                                   p["upper_limits_rad"][k])
-                for k, name in enumerate(JOINT_NAMES)
-            ])
+            self.joints = t.JointMap.from_parameters(JOINT_NAMES, p)
             cfg = BusConfig(
                 port=p["port"], servo_ids=tuple(p["servo_ids"]), baud_rate=p["baud_rate"],
                 return_delay_us=p["return_delay_us"],

@@ -176,15 +176,16 @@ class ImuRollSensor:
 
 
 def imu_options_from_config(path: str | None) -> dict[str, Any]:
-    """SimulatedImu options (and rate_hz) from the parameter file's imu_node section.
+    """SimulatedImu options (and rate_hz) from the parameter file's imu_node section, as
+    imu_node reads it (validated, the table's defaults for keys the file leaves out).
 
     Only the settings that shape the simulated measurement are taken: chip ranges, DLPF,
     rate, mounting and the filter noises; the rest (bus, address, retries) are hardware.
+    Raises ConfigError naming the key.
     """
-    from rlg_sim.config import default_config_path, read_sections
+    from rlg_nodes.node_params import section_values
 
-    section = read_sections(path if path is not None else default_config_path()).get(
-        "imu_node", {})
+    section = section_values(path, "imu_node")
     names = {
         "rate_hz": "rate_hz",
         "accel_range_g": "accel_range_g",
@@ -196,10 +197,7 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
         "filter_r_measure_rad2": "r_measure",
         "filter_r_rate_hz": "r_rate_hz",
     }
-    out = {mine: section[key] for key, mine in names.items() if key in section}
-    if "r_rate_hz" in out:
-        out["r_rate_hz"] = out["r_rate_hz"] or None  # 0: per sample
-    if "mount_forward_axis" in section or "mount_up_axis" in section:
-        out["mounting"] = Mounting(forward=section.get("mount_forward_axis", "+x"),
-                                   up=section.get("mount_up_axis", "+z"))
+    out = {mine: section[key] for key, mine in names.items()}
+    out["r_rate_hz"] = out["r_rate_hz"] or None  # 0: per sample
+    out["mounting"] = Mounting(forward=section["mount_forward_axis"], up=section["mount_up_axis"])
     return out

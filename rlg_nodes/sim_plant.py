@@ -3,7 +3,7 @@
 Publishes what the hardware drivers publish, from rlg_sim's plant:
   - ``imu/data_raw``, ``imu/data``, ``imu/roll``, ``imu/pitch``: through the emulated
     MPU-6050, the real driver and the same Kalman filter (rlg_nodes.sim_imu.SimulatedImu),
-    set up from the imu_node section of ``imu_config_file`` (as `rlg sim` sets it up), at its
+    set up from the imu_node section of ``config_file`` (as `rlg sim` sets it up), at its
     rate (or ``imu_rate_hz``), sensor-data QoS, frame ``imu_link``;
   - ``joint_states`` (sensor_msgs/JointState): positions on the servos' 0.29 degree grid and
     efforts through the AX-18A load register (the emulated load feedback), at
@@ -62,97 +62,19 @@ from rlg_nodes.drivers import mpu6050_registers as regs
 from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
 from rlg_nodes.latency import LatencyHistogram
-from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.node_params import node_params, section_values
+from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.sim_imu import SimulatedImu, imu_options_from_config
-from rlg_sim.config import (
-    SPECS,
-    ConfigError,
-    default_config_path,
-    load_flat,
-    validate_model_values,
-)
+from rlg_sim.config import SPECS, ConfigError, validate_model_values
 from rlg_sim.controllers import JointPid, ThrustController
 from rlg_sim.landing import holding_torque
+from rlg_sim.param_table import SIM_PLANT_NODE
 from rlg_sim.params import Params, from_flat
 from rlg_sim.plant import JOINT_NAMES, LEGS, Plant
 
-#: Joint limits of the simulated servos [rad] (servo_bridge's prototype values).
-LOWER_LIMITS = [1.2, -2.6, 1.2, -2.6]
-UPPER_LIMITS = [3.0, -0.2, 3.0, -0.2]
-
-
-def _model_params() -> list[Param]:
-    """One ROS parameter per model key, defaulting to the package's prototype values."""
-    defaults = load_flat(default_config_path())
-    out = []
-    for (section, key), spec in SPECS.items():
-        value = defaults[(section, key)]
-        if spec.kind == "float":
-            value = float(value)
-        out.append(Param(key, value, f"model parameter ({section} section of the file)",
-                         choices=spec.choices, dynamic=False))
-    return out
-
-
-NODE_PARAMS = [
-    Param("real_time_factor", 1.0, "simulated seconds per wall second (0: as fast as possible)",
-          lo=0.0, hi=100.0),
-    Param("joint_states_rate_hz", 200.0, "joint_states and sim/* publish rate (sim time), Hz",
-          lo=1.0, hi=1000.0, dynamic=False),
-    Param("truth_rate_hz", 200.0, "sim/* ground-truth publish rate (sim time), Hz", lo=1.0,
-          hi=1000.0, dynamic=False),
-    Param("imu_rate_hz", 0.0, "IMU sample and publish rate (sim time), Hz; 0: the imu_node "
-          "section's rate_hz, as rlg sim", lo=0.0, hi=1000.0, dynamic=False),
-    Param("imu_config_file", "", "parameter file whose imu_node section shapes the simulated "
-          "MPU-6050 and its filter (ranges, DLPF, mounting, noises, rate), as for rlg sim; "
-          "empty: the package's config/prototype.yaml. The sim launch profile passes the file "
-          "it runs", dynamic=False),
-    Param("lockstep", False, "after each IMU sample, hold the clock until the joint_commands "
-          "built on it arrive (once a controller answers samples): the landing then does not "
-          "depend on message latency or machine load", dynamic=False),
-    Param("lockstep_timeout_s", 2.0, "lockstep: wall time to wait for a command before the "
-          "clock goes on without it; lockstep then pauses until the controller answers again, "
-          "so a dead controller costs this once, and a busy one (seconds on a loaded machine) "
-          "still gets its answer in", lo=1e-3, hi=60.0, dynamic=False),
-    Param("steps_per_tick", 0, "control periods simulated per wall-timer tick (0: one IMU "
-          "period's worth). Fewer, larger ticks cost the executor less; commands that arrive "
-          "between ticks take effect at the next one", lo=0, hi=1000, dynamic=False),
-    Param("clock_rate_hz", 1000.0, "/clock publish rate (sim time), Hz: every node on sim time "
-          "wakes for each /clock message, so a lower rate saves their CPU", lo=10.0,
-          hi=10000.0, dynamic=False),
-    Param("imu_seed", 0, "noise seed of the emulated MPU-6050", lo=0, hi=2**31 - 1,
-          dynamic=False),
-    Param("imu_frame_id", "imu_link", "frame of the IMU messages", dynamic=False),
-    Param("command_timeout_s", 0.5, "no joint_commands for this long: hold position (sim s)",
-          lo=0.01, hi=60.0),
-    Param("autostart", True, "start simulating at once; false: wait for the sim/start service "
-          "(launchers start the clock once every node is connected)", dynamic=False),
-    Param("autostart_wait_s", 0.0, "with autostart: wait up to this long (wall s) until a "
-          "subscriber of joint_states (the detector) and, with servo_interface topics, a "
-          "publisher of joint_commands (the controller) are in the graph and matched, so the "
-          "landing does not start unobserved (the sim launch profile sets it); 0: at once",
-          lo=0.0, hi=600.0, dynamic=False),
-    Param("start_match_timeout_s", 10.0, "sim/start refuses while a subscriber or publisher "
-          "the graph shows is not yet matched to ours (DDS discovery still running), for at "
-          "most this long after the first request; then it starts anyway, with a warning",
-          lo=0.0, hi=600.0, dynamic=False),
-    Param("servo_interface", "topics", "topics: publish joint_states, take joint_commands; "
-          "pty: expose the servos as emulated AX-18As on a pseudo-terminal for servo_bridge",
-          choices=("topics", "pty"), dynamic=False),
-    Param("servo_link_path", "/tmp/rlg_sim_servos", "pty mode: symlink to the pseudo-terminal "
-          "(servo_bridge's port)", dynamic=False),
-    Param("servo_ids", [1, 2, 3, 4], "pty mode: servo ids in joint_states order",
-          dynamic=False),
-    Param("servo_zero_offsets_rad", [-2.58, 1.29, 2.58, -1.29],
-          "pty mode: joint = direction * (servo - offset), as servo_bridge's zero_offsets_rad",
-          dynamic=False),
-    Param("servo_directions", [1, 1, -1, -1], "pty mode: as servo_bridge's directions",
-          dynamic=False),
-    Param("lower_limits_rad", LOWER_LIMITS, "joint lower limits, rad (joint_states order)",
-          dynamic=False),
-    Param("upper_limits_rad", UPPER_LIMITS, "joint upper limits, rad (joint_states order)",
-          dynamic=False),
-]
+#: sim_plant's own parameters (the model's follow them in PARAMS).
+NODE_PARAMS = tuple(SIM_PLANT_NODE.values())
+PARAMS = node_params("sim_plant")
 
 
 class SimPlant(Node):
@@ -161,27 +83,35 @@ class SimPlant(Node):
         self.warn = ThrottledLog(self.get_logger())
         if self.get_parameter("use_sim_time").value:
             raise StartupError("sim_plant is the clock source: run it without use_sim_time")
-        self.p = declare_parameters(self, NODE_PARAMS + _model_params(), on_change=self._on_change)
+        self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
         flat = {(sec, key): self.p[key] for (sec, key) in SPECS}
         try:
             self.params: Params = from_flat(validate_model_values(flat))
         except ConfigError as exc:
             raise StartupError(str(exc)) from exc
-        lo, hi = self.p["lower_limits_rad"], self.p["upper_limits_rad"]
-        if len(lo) != 4 or len(hi) != 4 or any(a >= b for a, b in zip(lo, hi, strict=True)):
-            raise StartupError("lower_limits_rad / upper_limits_rad: expected 4 values each, "
-                               "lower below upper")
+        # The IMU and the servos are imu_node's and servo_bridge's, as the file sets them up
+        # (the same reading as rlg sim's and the drivers').
+        config = self.p["config_file"] or None
+        try:
+            self.imu_options = imu_options_from_config(config)
+            self.servo_cal = ax.JointMap.from_parameters(
+                JOINT_NAMES, section_values(config, "servo_bridge"))
+        except (OSError, ConfigError, ValueError) as exc:
+            raise StartupError(f"config_file {self.p['config_file']!r}: {exc}") from exc
+        # topics mode: the joints where servo_bridge would clamp them, zero in the middle
         self.joint_map = ax.JointMap([
-            ax.JointCalibration(name, i + 1, zero_offset_rad=-0.5 * (lo[i] + hi[i]),
-                                lower_rad=lo[i], upper_rad=hi[i])
-            for i, name in enumerate(JOINT_NAMES)])
-
-        try:  # the same reading of the same section as rlg sim's
-            self.imu_options = imu_options_from_config(self.p["imu_config_file"] or None)
-        except (OSError, ConfigError) as exc:
-            raise StartupError(f"imu_config_file {self.p['imu_config_file']!r}: {exc}") from exc
+            ax.JointCalibration(c.name, i + 1, zero_offset_rad=-0.5 * (c.lower_rad + c.upper_rad),
+                                lower_rad=c.lower_rad, upper_rad=c.upper_rad)
+            for i, c in enumerate(self.servo_cal.joints)])
         self.imu_rate_hz = float(self.p["imu_rate_hz"] or self.imu_options.get("rate_hz", 200.0))
         self.imu_options.pop("rate_hz", None)
+        ratio = self.p["joint_states_rate_hz"] / self.imu_rate_hz
+        if self.p["lockstep"] and abs(ratio - round(ratio)) > 1e-9:
+            # a controller waiting for the detector waits for joint_states at the sample's time
+            raise StartupError(f"lockstep: joint_states_rate_hz = "
+                               f"{self.p['joint_states_rate_hz']:g} Hz must be a multiple of "
+                               f"the IMU rate {self.imu_rate_hz:g} Hz (joint_states at every "
+                               "IMU sample time)")
 
         self.bus = None
         if self.p["servo_interface"] == "pty":
@@ -250,15 +180,7 @@ class SimPlant(Node):
         """The simulated servos as AX-18As on a pty: servo_bridge drives them unchanged."""
         from rlg_nodes.emulators.ax18 import ServoBusEmulator
 
-        ids, offs, dirs = (self.p["servo_ids"], self.p["servo_zero_offsets_rad"],
-                           self.p["servo_directions"])
-        if not (len(ids) == len(offs) == len(dirs) == 4) or any(d not in (1, -1) for d in dirs):
-            raise StartupError("servo_ids, servo_zero_offsets_rad, servo_directions: expected "
-                               "4 values each, directions +-1")
-        self.servo_cal = [ax.JointCalibration(n, int(i), float(o), int(d), lo, hi) for
-                          n, i, o, d, lo, hi in zip(JOINT_NAMES, ids, offs, dirs,
-                                                    self.p["lower_limits_rad"],
-                                                    self.p["upper_limits_rad"], strict=True)]
+        ids = self.servo_cal.servo_ids
         self.bus = ServoBusEmulator(ids, return_delay_us=0, link_path=self.p["servo_link_path"],
                                     clock="stepped")
         self.bus.use_external_motion(True)
@@ -268,7 +190,7 @@ class SimPlant(Node):
     def _sync_servo_bus(self, positions: list[float]) -> None:
         """Plant -> present state of each emulated servo; goals -> the plant's targets."""
         s = self.plant.state
-        for j, cal in enumerate(self.servo_cal):
+        for j, cal in enumerate(self.servo_cal.joints):
             d = cal.direction
             self.bus.set_present_state(cal.servo_id, positions[j] / d + cal.zero_offset_rad,
                                        float(s.qd.reshape(4)[j]) / d,
@@ -319,7 +241,7 @@ class SimPlant(Node):
         if self.bus is not None:
             # Real servos rest on their 0.29 degree grid, and servo_bridge holds the grid
             # position it reads at start-up: start there, or that first goal is a torque step.
-            for j, cal in enumerate(self.servo_cal):
+            for j, cal in enumerate(self.servo_cal.joints):
                 servo = ax.ticks_to_rad(ax.rad_to_ticks(s.q.reshape(4)[j] / cal.direction
                                                         + cal.zero_offset_rad))
                 s.q.reshape(4)[j] = cal.direction * (servo - cal.zero_offset_rad)

@@ -27,10 +27,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
-from rlg_nodes.ros_util import Param, StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.node_params import node_params
+from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_sim.params import TouchdownParams
 from rlg_sim.plant import JOINT_NAMES
 from rlg_sim.touchdown import TouchdownDetector
@@ -39,22 +40,13 @@ from rlg_sim.touchdown import TouchdownDetector
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-PARAMS = [
-    Param("touchdown.effort_threshold_nm", 0.25,
-          "contact when a watched effort departs from its in-flight value by more, N m",
-          lo=1e-3, hi=100.0),
-    Param("touchdown.effort_release_nm", 0.1, "contact released below this departure, N m",
-          lo=0.0, hi=100.0),
-    Param("touchdown.debounce_s", 0.005, "time above (below) the level before contact "
-          "(release) is declared, s", lo=0.0, hi=1.0),
-    Param("watch_knees", True, "also watch the knee efforts (the paper watches the hips)"),
-    Param("baseline_tau_s", 0.2, "time constant of the in-flight effort baseline, s",
-          lo=1e-3, hi=60.0),
-    Param("max_sample_gap_s", 0.1, "longer gaps between joint_states count as this long, s",
-          lo=1e-3, hi=10.0),
-    Param("diagnostics_period_s", 1.0, "diagnostics publish period (wall clock), s",
-          lo=0.05, hi=60.0, dynamic=False),
-]
+PARAMS = node_params("touchdown_detector")
+
+#: touchdown/state (std_msgs/Float64MultiArray, one per accepted joint_states): the stamp of
+#: the joint_states it has processed (sec, nanosec, exact in doubles) and the state after it.
+STATE_LABELS = ("stamp_sec", "stamp_nanosec", "touchdown", "left_contact", "right_contact")
+#: touchdown/state's QoS: every sample, in order (the level controller may wait for one).
+STATE_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 #: Why a joint_states message was refused: the keys of the diagnostics' refusal counters.
 REFUSAL_REASONS = ("missing_joints", "effort_count", "non_finite", "stamp_order")
@@ -81,6 +73,10 @@ class TouchdownDetectorNode(Node):
         self.pub_touchdown = self.create_publisher(Bool, "touchdown", LATCHED_QOS)
         self.pub_legs = [self.create_publisher(Bool, f"touchdown/{leg}", LATCHED_QOS)
                          for leg in ("left", "right")]
+        self.pub_state = self.create_publisher(Float64MultiArray, "touchdown/state", STATE_QOS)
+        self._state_msg = Float64MultiArray()
+        self._state_msg.layout.dim = [MultiArrayDimension(label=",".join(STATE_LABELS),
+                                                          size=len(STATE_LABELS), stride=1)]
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.sub_js = self.create_subscription(
             JointState, "joint_states", self._on_joint_states,
@@ -155,6 +151,11 @@ class TouchdownDetectorNode(Node):
         self.accepted += 1
         self.detector.update(np.asarray(effort, dtype=float).reshape(1, 2, 2), dt)
         self._publish()
+        d = self.detector  # after the latched topics: a reader of both sees them first
+        self._state_msg.data = [float(msg.header.stamp.sec), float(msg.header.stamp.nanosec),
+                                float(d.touchdown[0]), float(d.contact[0, 0]),
+                                float(d.contact[0, 1])]
+        self.pub_state.publish(self._state_msg)
 
     def _publish_diagnostics(self) -> None:
         touchdown, left, right = self._state if self._state is not None else (False,) * 3

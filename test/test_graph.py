@@ -99,7 +99,7 @@ def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
     machine that stalls a process only makes it slower, not different.
     """
     procs = start_nodes("sim", CONFIG, tmp_path, env=domain,
-                        extra={"sim_plant": ["-p", "real_time_factor:=0.5"]})
+                        extra={"sim_plant": ["-p", "sim_plant:real_time_factor:=0.5"]})
     client = Client(domain, "fault_watch")
     try:
         seen = {"cmd": [], "js": [], "touchdown": [], "lc_diag": []}

@@ -37,14 +37,20 @@ def test_ros2_launch_nodes_and_rlg_launch_commands_are_the_same_nodes(name, tmp_
         assert node["parameters"] == [str(params), spec.launch_parameters(str(params))]
         assert cmd[:3] == [sys.executable, "-m", spec.module]
         assert cmd[cmd.index("--params-file") + 1] == str(params)
-        assert ("use_sim_time:=true" in cmd) == spec.use_sim_time
+        # Overrides are named for the node and follow the file: a node's own section of a
+        # --params-file beats a global `-p key:=value`, not `-p node:key:=value`.
+        after = cmd[cmd.index("--params-file") + 2:]
+        own = f"{spec.executable}:"
+        assert (f"{own}use_sim_time:=true" in after) == spec.use_sim_time
         for key, value in spec.parameters.items():  # the same parameters, both ways
-            assert f"{key}:={value}" in cmd
+            assert f"{own}{key}:={value}" in after
         if spec.params_file_parameter:  # given the file's path, both ways
             assert node["parameters"][1][spec.params_file_parameter] == str(params)
-            assert f"{spec.params_file_parameter}:={params}" in cmd
-    if name == "sim":  # sim_plant shapes its IMU from the imu_node section, as rlg sim
-        assert lp.SIM[0].params_file_parameter == "imu_config_file"
+            assert f"{own}{spec.params_file_parameter}:={params}" in after
+        assert all(a.startswith(own) for a, b in zip(after[1:], after[:-1], strict=True)
+                   if b == "-p")
+    if name == "sim":  # sim_plant shapes its IMU and servos from imu_node's, servo_bridge's
+        assert lp.SIM[0].params_file_parameter == "config_file"
     # Every executable is installed by setup.py under that name.
     setup = (REPO / "setup.py").read_text()
     for spec in lp.profile(name):

@@ -210,3 +210,61 @@ def test_pi_rate_load_law_acts_on_the_gyro_and_the_hip_loads(ros_env, tmp_path):
     finally:
         client.close()
         assert stop(proc) == 0
+
+
+def test_waiting_for_the_detector_holds_each_answer_until_its_verdict(ros_env, tmp_path):
+    """wait_for_detector (rlg launch sim in lockstep): a sample is answered only once the
+    detector's touchdown/state has reached its time, so touchdown cannot arrive late; a
+    silent detector costs detector_timeout_s (wall) and is counted."""
+    from std_msgs.msg import Float64MultiArray
+
+    from rlg_nodes.touchdown_detector import STATE_QOS
+
+    proc = start("rlg_nodes.level_controller", ros_env, tmp_path, "level_controller",
+                 # the timeout long enough that the held sample is seen held (diagnostics at
+                 # 1 Hz) before it could expire
+                 overrides={"wait_for_detector": True, "detector_timeout_s": 5.0,
+                            # wall time here: a held sample must not go stale meanwhile
+                            "imu_timeout_s": 10.0})
+    client = Client(ros_env)
+    try:
+        stamps, diag = [], []
+        client.node.create_subscription(
+            JointState, "joint_commands",
+            lambda m: stamps.append(round(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                                          6)), 50)
+        client.node.create_subscription(DiagnosticArray, "diagnostics", lambda m: diag.extend(
+            {kv.key: kv.value for kv in st.values} for st in m.status
+            if st.name == "level_controller"), 10)
+        imu = client.node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
+        state = client.node.create_publisher(Float64MultiArray, "touchdown/state", STATE_QOS)
+        assert client.spin_until(lambda: stamps and diag and imu.get_subscription_count() > 0
+                                 and state.get_subscription_count() > 0, 60)
+
+        def sample(t):
+            msg = Imu()
+            msg.orientation.w = 1.0
+            msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round(t % 1 * 1e9)
+            imu.publish(msg)
+
+        sample(100.0)
+        # received and held (its diagnostics count the wait), not answered
+        assert client.spin_until(lambda: diag and int(diag[-1]["detector_waits"]) >= 1, 60)
+        assert 100.0 not in stamps and diag[-1]["active"] == "False"
+        # the detector's verdict for that time: touchdown; the sample is answered, levelling
+        state.publish(Float64MultiArray(data=[100.0, 0.0, 1.0, 1.0, 0.0]))
+        assert client.spin_until(lambda: 100.0 in stamps, 60)
+        assert client.spin_until(lambda: diag[-1]["active"] == "True", 60)
+        assert int(diag[-1]["detector_timeouts"]) == 0
+        # a silent detector: the next sample is answered after detector_timeout_s, counted
+        sample(100.005)
+        assert client.spin_until(lambda: 100.005 in stamps, 60)
+        assert client.spin_until(lambda: int(diag[-1]["detector_timeouts"]) == 1, 60)
+        # a malformed verdict is refused and changes nothing
+        state.publish(Float64MultiArray(data=[100.01, 0.0]))
+        sample(100.01)
+        assert client.spin_until(lambda: int(diag[-1]["detector_timeouts"]) == 2, 60)
+        assert proc.poll() is None
+    finally:
+        client.close()
+        assert stop(proc) == 0

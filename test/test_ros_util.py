@@ -7,18 +7,19 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from rlg_nodes.ros_util import (
-    Param,
     StartupError,
     ThrottledLog,
     declare_parameters,
     make_executor,
     spin_guarded,
+    unknown_parameters,
 )
+from rlg_sim.param_table import ParamDef
 
 SPECS = [
-    Param("rate_hz", 200.0, "publish rate", lo=1.0, hi=1000.0),
-    Param("mode", "hold", "fault action", choices=("hold", "relax")),
-    Param("count", 3, "retries", lo=0, hi=10),
+    ParamDef("t", "rate_hz", 200.0, "publish rate", 1.0, 1000.0, dynamic=True),
+    ParamDef("t", "mode", "hold", "fault action", choices=("hold", "relax"), dynamic=True),
+    ParamDef("t", "count", 3, "retries", 0, 10, dynamic=True),
 ]
 
 
@@ -136,3 +137,16 @@ def test_spin_guarded_ends_when_the_context_shuts_down():
 def test_unknown_executor_is_refused():
     with pytest.raises(ValueError, match="events, single"):
         make_executor("multi")
+
+
+def test_a_parameter_nothing_reads_is_named_with_the_closest_known_one(context):
+    node = _node(context, [Parameter("rate_hzz", value=5.0), Parameter("port", value="/dev/x"),
+                           Parameter("qos_overrides./clock.subscription.depth", value=1)])
+    declare_parameters(node, SPECS)
+    why = unknown_parameters(node)
+    # port is servo_bridge's (a file's /** reaches every node); QoS overrides are ROS's own
+    assert why is not None and "'rate_hzz'" in why and "did you mean 'rate_hz'" in why
+    ok = _node(context, [Parameter("rate_hz", value=5.0),
+                         Parameter("level_controller.kp_m_per_rad", value=0.1)])
+    declare_parameters(ok, SPECS)
+    assert unknown_parameters(ok) is None

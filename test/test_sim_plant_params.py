@@ -95,7 +95,7 @@ def test_every_other_parameter_is_read_only(plant):
     assert not result.successful
 
 
-def test_the_imu_is_built_from_the_files_imu_node_section(ros_env, monkeypatch, tmp_path):
+def test_the_imu_and_servos_are_built_from_the_files_sections(ros_env, monkeypatch, tmp_path):
     """As rlg sim builds it: chip range and rate from imu_node, not the defaults."""
     import yaml
 
@@ -103,6 +103,8 @@ def test_the_imu_is_built_from_the_files_imu_node_section(ros_env, monkeypatch, 
 
     config = yaml.safe_load(default_config_path().read_text())
     config["imu_node"]["ros__parameters"].update(accel_range_g=16, rate_hz=100.0)
+    config["servo_bridge"]["ros__parameters"].update(lower_limits_rad=[1.3, -2.5, 1.3, -2.5],
+                                                     servo_ids=[5, 6, 7, 8])
     path = tmp_path / "imu16g.yaml"
     path.write_text(yaml.safe_dump(config))
     monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
@@ -110,17 +112,21 @@ def test_the_imu_is_built_from_the_files_imu_node_section(ros_env, monkeypatch, 
     rclpy.init(context=ctx)
     try:
         node = SimPlant(context=ctx, parameter_overrides=[
-            rclpy.parameter.Parameter("imu_config_file", value=str(path)),
+            rclpy.parameter.Parameter("config_file", value=str(path)),
             rclpy.parameter.Parameter("autostart", value=False)])
         assert node.imu.driver.accel_range_g == 16 and node.imu_rate_hz == 100.0
+        # the servos are servo_bridge's, as the same file calibrates them
+        assert [c.lower_rad for c in node.joint_map.joints] == [1.3, -2.5, 1.3, -2.5]
+        assert node.servo_cal.servo_ids == [5, 6, 7, 8]
         assert node.steps_per_tick == round(node.params.control_rate_hz / 100.0)
         node.destroy_node()
         default = SimPlant(context=ctx, parameter_overrides=[
             rclpy.parameter.Parameter("autostart", value=False)])
         assert default.imu.driver.accel_range_g == 8 and default.imu_rate_hz == 200.0
+        assert [c.lower_rad for c in default.joint_map.joints] == [1.2, -2.6, 1.2, -2.6]
         default.destroy_node()
-        with pytest.raises(Exception, match="imu_config_file"):
+        with pytest.raises(Exception, match="config_file"):
             SimPlant(context=ctx, parameter_overrides=[
-                rclpy.parameter.Parameter("imu_config_file", value=str(tmp_path / "none.yaml"))])
+                rclpy.parameter.Parameter("config_file", value=str(tmp_path / "none.yaml"))])
     finally:
         rclpy.shutdown(context=ctx)

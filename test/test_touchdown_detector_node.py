@@ -12,10 +12,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nodeproc import Client, start, stop
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from rlg_nodes.touchdown_detector import LATCHED_QOS
+from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
 from rlg_sim.plant import JOINT_NAMES
 
 #: Generous: process start-up and DDS discovery take seconds on a loaded machine.
@@ -38,6 +38,10 @@ class Detector:
                 Bool, topic, lambda m, k=key: self.states[k].append(m.data), LATCHED_QOS)
         self.diag: dict[str, str] = {}
         client.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diag, 10)
+        self.verdicts: list[tuple[float, float]] = []  # touchdown/state: (stamp, touchdown)
+        client.node.create_subscription(
+            Float64MultiArray, "touchdown/state",
+            lambda m: self.verdicts.append((m.data[0] + 1e-9 * m.data[1], m.data[2])), STATE_QOS)
         self.pub = client.node.create_publisher(
             JointState, "joint_states",
             QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
@@ -154,6 +158,26 @@ def test_missing_joints_and_backward_stamps_are_refused(detector):
     det.wait(lambda: det.states["touchdown"][-1:] == [True], "no touchdown after the refusals")
     assert det.count("joint_states_accepted") == 80
     assert det.proc.poll() is None
+
+
+def test_each_accepted_sample_gets_a_stamped_verdict(detector):
+    """touchdown/state answers every accepted joint_states with its stamp and the state after
+    it (the level controller's wait_for_detector waits on it); refused ones get none."""
+    det = detector
+    det.wait_connected()
+    t = det.feed(20.0, 0.2, FLIGHT)
+    det.feed(t, 0.05, [math.nan, 0.0, 0.0, 0.0])  # refused: no verdict
+    t = det.feed(t + 0.05, 0.1, [-0.3, 0.9, 0.15, -0.04])  # the left leg lands
+    det.wait(lambda: len(det.verdicts) >= det.count("joint_states_accepted") == 60,
+             "a verdict for every accepted sample")
+    stamps = [round(s, 6) for s, _ in det.verdicts]
+    expected = [round(20.0 + k / 200.0, 6) for k in range(40)] + [
+        round(20.25 + k / 200.0, 6) for k in range(20)]
+    assert stamps == expected
+    flags = [v for _, v in det.verdicts]
+    first = flags.index(1.0)  # landed: touchdown from then on, not before the load
+    assert set(flags[:first]) == {0.0} and set(flags[first:]) == {1.0}
+    assert stamps[first] >= 20.25 - 1e-9 and det.states["touchdown"][-1] is True
 
 
 @pytest.mark.parametrize("executor", ["single", "bogus"])

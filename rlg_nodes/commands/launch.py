@@ -344,12 +344,15 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     import rclpy
     from rclpy.parameter import Parameter
 
+    from rlg_nodes import launch_profiles as lp
     from rlg_nodes.ros_util import make_executor
 
     procs = start_nodes("sim", params_file, log_dir, env=env, record=record, extra={
-        "sim_plant": ["-p", f"real_time_factor:={rtf}", "-p", "autostart:=false",
-                      "-p", f"lockstep:={'true' if lockstep else 'false'}"]})
-    from rlg_nodes import launch_profiles as lp
+        "sim_plant": [*lp.override("sim_plant", "real_time_factor", rtf),
+                      *lp.override("sim_plant", "autostart", False),
+                      *lp.override("sim_plant", "lockstep", lockstep)],
+        # in lockstep the controller also waits for the detector's verdict on each sample
+        "level_controller": lp.override("level_controller", "wait_for_detector", lockstep)})
 
     lp.apply_discovery_range("sim")  # the monitor below is a participant too
     rclpy.init()

@@ -14,8 +14,9 @@ Frames and units
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 #: Model number an AX-18A reports at address 0.
 AX18_MODEL_NUMBER = 18
@@ -36,6 +37,10 @@ DIRECTION_BIT = 1 << 10
 LOAD_MAGNITUDE_MAX = 1023
 #: Stall torque [N m] at 12 V used for load and torque-limit conversions (the paper's Table 1).
 STALL_TORQUE_NM = 1.76
+#: Baud rates the SDK's PortHandler accepts (its getCFlagBaud list); others make
+#: setBaudRate return False, so AX rates like 200k/250k/400k cannot be used through it.
+SDK_BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+                  1000000, 1152000, 2000000, 2500000, 3000000, 3500000, 4000000)
 #: No-load speed [rad/s] at 12 V (97 rpm).
 NO_LOAD_SPEED_RAD_S = 97.0 * 2.0 * math.pi / 60.0
 
@@ -428,6 +433,17 @@ class JointMap:
             raise ValueError(f"servo ids must be unique, got {ids}")
         self.joints: tuple[JointCalibration, ...] = tuple(joints)
         self.index: dict[str, int] = {n: i for i, n in enumerate(names)}
+
+    @classmethod
+    def from_parameters(cls, names: Sequence[str], p: Mapping[str, Any]) -> JointMap:
+        """The calibration of servo_bridge's parameters (servo_ids, zero_offsets_rad,
+        directions, lower_limits_rad, upper_limits_rad: one value per joint of `names`).
+        Raises ValueError naming the joint and what is wrong."""
+        return cls([
+            JointCalibration(name, p["servo_ids"][k], p["zero_offsets_rad"][k],
+                             p["directions"][k], p["lower_limits_rad"][k],
+                             p["upper_limits_rad"][k])
+            for k, name in enumerate(names)])
 
     @property
     def names(self) -> list[str]:

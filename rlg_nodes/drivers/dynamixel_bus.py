@@ -54,10 +54,8 @@ _RESULT_NAMES = {
 # What a vanished tty raises from inside the SDK (pyserial read/write, termios flush).
 _PORT_EXCEPTIONS = (OSError, termios.error, serial.SerialException)
 
-#: Baud rates the SDK's PortHandler accepts (its getCFlagBaud list); others make
-#: setBaudRate return False, so AX rates like 200k/250k/400k cannot be used through it.
-SDK_BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
-                  1000000, 1152000, 2000000, 2500000, 3000000, 3500000, 4000000)
+#: Baud rates the SDK's PortHandler accepts (defined with the servo's facts).
+SDK_BAUD_RATES = t.SDK_BAUD_RATES
 
 
 def result_name(code: int) -> str:
