@@ -444,6 +444,7 @@ def main() -> None:
                     help="landings per batch figure, comma-separated (1.7e6 was at 1000)")
     args = ap.parse_args()
     sizes = [int(b) for b in args.batch.split(",")]
+    sys.stdout.reconfigure(line_buffering=True)  # progress shows when piped to a file
     core = pin_to_one_core()
     params = load_params()
     duration = params.scenario.duration
@@ -473,18 +474,23 @@ def main() -> None:
           f"{1000 * MUJOCO_DT:g} ms, implicitfast, native <pid> servos")
     gear.land(duration)  # warm
     # Interleaved, one of each per round, so that a burst of load hits both sides alike.
-    loops, replays, rlgs = [], [], []
+    # rlg at its default step (what `rlg sim` runs) and at MuJoCo's 1 ms.
+    same_step = params.with_overrides(
+        {"physics_substeps": max(1, round(MUJOCO_DT / params.control_dt))})
+    loops, replays, rlgs, rlgs_1ms = [], [], [], []
     for _ in range(args.repeat):
         loops.append(gear.land(duration))
         replays.append(gear.replay(loops[-1]["initial_state"], loops[-1]["controls"]))
         rlgs.append(rlg_true_roll(params))
+        rlgs_1ms.append(rlg_true_roll(same_step))
     mj_loop = min(loops, key=lambda r: r["wall_s"])
     mj_engine_wall = min(w for w, _ in replays)
     replay_diff = float(np.max(np.abs(replays[0][1] - loops[0]["final_state"])))
     rlg = min(rlgs, key=lambda r: r["wall_s"])
+    rlg_1ms = min(rlgs_1ms, key=lambda r: r["wall_s"])
     imu = rlg_imu(params, max(1, args.repeat // 2 + 1))
     proc = rlg_process(core, min(args.repeat, 3))
-    batches = [rlg_batch(params, b, max(1, min(args.repeat, 3))) for b in sizes]
+    batches = [rlg_batch(params, b, max(1, min(args.repeat, 2))) for b in sizes]
 
     rtf_mj_loop = duration / mj_loop["wall_s"]
     rtf_mj_engine = duration / mj_engine_wall
@@ -500,16 +506,20 @@ def main() -> None:
           f"{mj_engine_wall:.3f} s -> {rtf_mj_engine:6.1f}x  "
           f"({mj_loop['steps'] / mj_engine_wall:.3g} steps/s; replay matches the loop to "
           f"{replay_diff:.1e})")
-    print(f"  rlg, true roll (run_landing, {1000 * h:g} ms physics step, 1 kHz control)       : "
+    rtf_1ms = duration / rlg_1ms["wall_s"]
+    print(f"  rlg, true roll, default {1000 * h:g} ms physics step (`rlg sim`), 1 kHz control : "
           f"{rlg['wall_s']:.3f} s -> {rtf_rlg:6.1f}x")
+    print(f"  rlg, true roll, {1000 * same_step.physics_dt:g} ms physics step (MuJoCo's step)"
+          f"                    : {rlg_1ms['wall_s']:.3f} s -> {rtf_1ms:6.1f}x")
     print("  (rlg's loop includes its controllers, touchdown detector and metrics; MuJoCo's "
           "engine figure has none of them, its loop figure runs them in Python)")
-    ratio_engine = rtf_rlg / rtf_mj_engine
-    ratio_loop = rtf_rlg / rtf_mj_loop
-    print(f"  ratio rlg / MuJoCo engine alone : {ratio_engine:5.2f}  (target >= "
-          f"{TARGET_RATIO:g}: {verdict(ratio_engine >= TARGET_RATIO)})")
-    print(f"  ratio rlg / MuJoCo landing loop : {ratio_loop:5.2f}  (target >= "
-          f"{TARGET_RATIO:g}: {verdict(ratio_loop >= TARGET_RATIO)})")
+    for name, value in (
+            (f"rlg {1000 * h:g} ms / MuJoCo engine alone", rtf_rlg / rtf_mj_engine),
+            (f"rlg {1000 * h:g} ms / MuJoCo landing loop", rtf_rlg / rtf_mj_loop),
+            ("rlg 1 ms / MuJoCo engine alone (same step)", rtf_1ms / rtf_mj_engine),
+            ("rlg 1 ms / MuJoCo landing loop (same step)", rtf_1ms / rtf_mj_loop)):
+        print(f"  ratio {name:43s}: {value:5.2f}  (target >= {TARGET_RATIO:g}: "
+              f"{verdict(value >= TARGET_RATIO)})")
     print(f"  rlg, emulated MPU-6050 + Kalman filter in the loop (`rlg sim` default): "
           f"{imu['wall_s']:.3f} s -> {rtf_imu:6.1f}x  (target >= {TARGET_IMU_RTF:g}x: "
           f"{verdict(rtf_imu >= TARGET_IMU_RTF)})")
