@@ -1,0 +1,52 @@
+"""rosbag2 bags of landing tests, without ROS: writing, reading, comparing, repairing.
+
+A bag is a rosbag2 directory (``metadata.yaml`` version 9 plus one MCAP file, the layout ROS 2
+Jazzy writes), written and read with the ``rosbags`` library; a bag whose writer died (no
+``metadata.yaml``, no MCAP summary) is recovered with the ``mcap`` library's stream reader.
+One module per job, their public names re-exported here:
+
+- :mod:`.format`: what they share: :class:`BagError`, :func:`mcap_path`, the type store.
+- :mod:`.writing`: :class:`BagWriter`, rosbags' writer plus a :meth:`BagWriter.flush` that
+  closes the pending MCAP chunk and syncs it to disk, so a killed recorder loses at most one
+  flush period; :func:`qos_from_rclpy`.
+- :mod:`.reading`: :func:`iter_messages`, :func:`bag_info`, and :func:`read_landing`, the
+  signals of Figures 5-7 from a bag (roll, leg lengths through the forward kinematics, joint
+  angles and efforts, level-controller trigger, touchdown).
+- :mod:`.comparing`: :func:`to_trace`, and :func:`compare`, two landings aligned at
+  touchdown, per signal RMS and peak difference, lag by cross-correlation and the settle time
+  of each.
+- :mod:`.repairing`: :func:`repair`, rewrite a valid bag from the complete chunks of a damaged
+  one; :func:`scan_counts`.
+
+Times are nanoseconds in the bag and seconds in the signals; angles are radians, lengths
+metres, efforts N m.
+"""
+
+from .comparing import LEVEL_TOLERANCE_RAD, SIGNALS, compare, lag_by_xcorr, settle_time, to_trace
+from .format import BagError, mcap_path
+from .reading import BagInfo, LandingSignals, bag_info, iter_messages, read_landing
+from .repairing import RepairReport, repair, scan_counts
+from .writing import MAX_CHUNK_BYTES, BagWriter, disk_error, qos_from_rclpy
+
+__all__ = [
+    "LEVEL_TOLERANCE_RAD",
+    "MAX_CHUNK_BYTES",
+    "SIGNALS",
+    "BagError",
+    "BagInfo",
+    "BagWriter",
+    "LandingSignals",
+    "RepairReport",
+    "bag_info",
+    "compare",
+    "disk_error",
+    "iter_messages",
+    "lag_by_xcorr",
+    "mcap_path",
+    "qos_from_rclpy",
+    "read_landing",
+    "repair",
+    "scan_counts",
+    "settle_time",
+    "to_trace",
+]
