@@ -127,11 +127,6 @@ class Terrain:
         # Move vertically by the signed normal gap (w.imag < 0: the ground is above the point).
         return foot.imag - w.imag / np.cos(np.angle(to_world))
 
-    def slope_angle(self) -> NDArray:
-        """Local ground angle [rad] under each foot, counter-clockwise from +x, shape (B, 2)."""
-        return np.angle(self.to_world)
-
-
 @njit(cache=True)
 def ground_frame(foot_pos, foot_vel, t, line, to_ground, to_world, has_rough, rough_amp,
                  rough_k, rough_phase, has_deck, roll_amp, roll_omega, heave_amp, heave_omega,

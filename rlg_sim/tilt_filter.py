@@ -236,11 +236,6 @@ class TiltEstimator:
         return self.roll_filter.P.copy()
 
     @property
-    def pitch_covariance(self) -> np.ndarray:
-        """2x2 covariance of [pitch (rad), pitch-rate bias (rad/s)]."""
-        return self.pitch_filter.P.copy()
-
-    @property
     def roll_variance(self) -> float:
         return float(self.roll_filter.P[0, 0])
 

@@ -26,7 +26,7 @@ from .comparing import LEVEL_TOLERANCE_RAD, SIGNALS, compare, lag_by_xcorr, sett
 from .format import BagError, mcap_path
 from .reading import BagInfo, LandingSignals, bag_info, iter_messages, read_landing
 from .repairing import RepairReport, repair, scan_counts
-from .writing import MAX_CHUNK_BYTES, BagWriter, disk_error, qos_from_rclpy
+from .writing import MAX_CHUNK_BYTES, BagWriter, qos_from_rclpy
 
 __all__ = [
     "LEVEL_TOLERANCE_RAD",
@@ -39,7 +39,6 @@ __all__ = [
     "RepairReport",
     "bag_info",
     "compare",
-    "disk_error",
     "iter_messages",
     "lag_by_xcorr",
     "mcap_path",

@@ -11,7 +11,6 @@ Times are nanoseconds; sizes bytes.
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -165,8 +164,3 @@ def qos_from_rclpy(profile) -> object:
         time(profile.liveliness_lease_duration),
         bool(profile.avoid_ros_namespace_conventions),
     )
-
-
-def disk_error(exc: OSError) -> bool:
-    """True for the errors of a full disk or a file-size limit (not a programming error)."""
-    return exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)

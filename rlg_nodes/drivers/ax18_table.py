@@ -305,14 +305,6 @@ FEEDBACK_ADDRESS = BY_NAME["present_position"].address
 FEEDBACK_LENGTH = 8
 
 
-def entry_at(address: int) -> Entry | None:
-    """The entry whose first byte is `address`, or None."""
-    for e in CONTROL_TABLE:
-        if e.address == address:
-            return e
-    return None
-
-
 def entry_covering(address: int) -> Entry | None:
     """The entry that holds byte `address` (first or second byte), or None (a gap)."""
     for e in CONTROL_TABLE:

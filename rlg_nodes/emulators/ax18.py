@@ -53,10 +53,6 @@ INST_REG_WRITE = 0x04
 INST_ACTION = 0x05
 INST_FACTORY_RESET = 0x06
 INST_SYNC_WRITE = 0x83
-KNOWN_INSTRUCTIONS = {
-    INST_PING, INST_READ, INST_WRITE, INST_REG_WRITE, INST_ACTION, INST_FACTORY_RESET,
-    INST_SYNC_WRITE,
-}
 
 #: Longest step of the motion model [s]; longer advances are split into equal steps.
 _MAX_STEP_S = 0.005
@@ -872,10 +868,3 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(remaining - 0.0003)
     while time.monotonic() < deadline:
         pass
-
-
-def wire_time_s(instruction_bytes: int, status_bytes: int, baud: int,
-                return_delay_s: float = 0.0) -> float:
-    """Time [s] one transaction occupies the bus: bytes at 10 bits each plus the return delay."""
-    return (instruction_bytes + status_bytes) * 10.0 / baud + (return_delay_s if status_bytes
-                                                                 else 0.0)
