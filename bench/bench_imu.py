@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from rlg_nodes.drivers.mpu6050 import Mpu6050  # noqa: E402
-from rlg_nodes.drivers.mpu6050_registers import STANDARD_GRAVITY_MPS2 as G  # noqa: E402
+from rlg_nodes.drivers.mpu6050_registers import STANDARD_GRAVITY_M_S2 as G  # noqa: E402
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator  # noqa: E402
 from rlg_nodes.sim_imu import SimulatedImu  # noqa: E402
 from rlg_sim.tilt_filter import TiltEstimator  # noqa: E402

@@ -275,7 +275,7 @@ class ImuNode(Node):
 
     def _set_emulated_motion(self) -> None:
         r, pt = self.p["emulated_roll_rad"], self.p["emulated_pitch_rad"]
-        g = regs.STANDARD_GRAVITY_MPS2
+        g = regs.STANDARD_GRAVITY_M_S2
         f_body = (-g * math.sin(pt), g * math.sin(r) * math.cos(pt), g * math.cos(r) * math.cos(pt))
         self.bus.set_motion(self.mounting.to_sensor(f_body), (0.0, 0.0, 0.0))
 
@@ -330,7 +330,7 @@ class ImuNode(Node):
             self.calibrator = None
             self.calibration_state = "done"
             self._make_filter(CALIBRATED_BIAS_STD_RAD_S)
-            angle_std = max(result.accel_std_mps2) / regs.STANDARD_GRAVITY_MPS2
+            angle_std = max(result.accel_std_mps2) / regs.STANDARD_GRAVITY_M_S2
             self.filter.start(self.mounting.to_body(result.mean_accel_mps2),
                               max(angle_std / math.sqrt(result.samples), 1e-4) ** 2)
             b = result.mean_gyro_rad_s

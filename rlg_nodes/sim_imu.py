@@ -65,9 +65,9 @@ class SimulatedImu:
         q_bias: float = LANDING_Q_BIAS_RAD2_PER_S3,
         r_measure: float = LANDING_R_MEASURE_RAD2,
         r_rate_hz: float | None = 200.0,
-        gravity_mps2: float = regs.STANDARD_GRAVITY_MPS2,
+        gravity_mps2: float = regs.STANDARD_GRAVITY_M_S2,
         calibration_samples: int = 500,
-        initial_specific_force_body_mps2: Sequence[float] = (0.0, 0.0, regs.STANDARD_GRAVITY_MPS2),
+        initial_specific_force_body_mps2: Sequence[float] = (0.0, 0.0, regs.STANDARD_GRAVITY_M_S2),
         emulator_options: dict[str, Any] | None = None,
     ) -> None:
         self.mounting = mounting if mounting is not None else Mounting()

@@ -35,7 +35,8 @@ from collections.abc import Sequence
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-STANDARD_GRAVITY_MPS2 = 9.80665
+from .units import STANDARD_GRAVITY_M_S2
+
 #: Variance reported for yaw, which this filter cannot observe (rad^2; "do not use").
 YAW_VARIANCE_UNOBSERVABLE_RAD2 = 1.0e6
 
@@ -84,7 +85,9 @@ class TiltEstimator:
 
     q_angle (rad^2/s), q_bias (rad^2/s^3), r_measure (rad^2): the filter's noise parameters;
     r_rate_hz: the sample rate r_measure applies at (None: every sample, the classic filter).
-    gravity_mps2: the g of the trust test. trust_full_below / trust_none_above: the limits of
+    gravity_mps2: the g of the trust test [m/s^2], by default standard gravity: the nominal
+    specific force at rest, as the prototype knows no better (its 0.03 % from the model's 9.81
+    is far inside the trust limits). trust_full_below / trust_none_above: the limits of
     e = | |a| - g | / g. initial_bias_std_rad_s: the prior uncertainty of the residual gyro bias
     (small after a stationary calibration, large without one).
     """
@@ -95,7 +98,7 @@ class TiltEstimator:
         q_bias: float = CLASSIC_Q_BIAS_RAD2_PER_S3,
         r_measure: float = CLASSIC_R_MEASURE_RAD2,
         *,
-        gravity_mps2: float = STANDARD_GRAVITY_MPS2,
+        gravity_mps2: float = STANDARD_GRAVITY_M_S2,
         trust_full_below: float = 0.1,
         trust_none_above: float = 0.2,
         initial_bias_std_rad_s: float = 0.02,

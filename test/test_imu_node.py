@@ -23,6 +23,8 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
+from rlg_sim.units import STANDARD_GRAVITY_M_S2
+
 REPO = Path(__file__).resolve().parent.parent
 ROLL, PITCH = 0.2, -0.1
 #: For start-up, discovery and services: seconds on a loaded machine.
@@ -111,7 +113,7 @@ def test_node_publishes_correct_imu_data_refuses_bad_parameters_and_survives_fau
         assert pitch == pytest.approx(PITCH, abs=0.01)
         assert 0 < m.orientation_covariance[0] < 1e-3
         assert m.orientation_covariance[8] >= 1e5  # yaw unobservable
-        g = 9.80665
+        g = STANDARD_GRAVITY_M_S2  # the node's emulated chip rests under standard gravity
         a = m.linear_acceleration
         assert (a.x, a.y, a.z) == pytest.approx(
             (-g * math.sin(PITCH), g * math.sin(ROLL) * math.cos(PITCH),

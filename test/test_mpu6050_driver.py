@@ -25,7 +25,7 @@ from rlg_nodes.drivers.mpu6050 import (
 from rlg_nodes.drivers.mpu6050_registers import Reg
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator
 
-G = regs.STANDARD_GRAVITY_MPS2
+G = regs.STANDARD_GRAVITY_M_S2
 
 
 class RecordingEmulator(Mpu6050Emulator):

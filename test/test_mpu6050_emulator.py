@@ -11,7 +11,7 @@ from rlg_nodes.drivers.mpu6050 import Mpu6050, decode_data_block
 from rlg_nodes.drivers.mpu6050_registers import Reg
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator
 
-G = regs.STANDARD_GRAVITY_MPS2
+G = regs.STANDARD_GRAVITY_M_S2
 A = 0x68
 
 

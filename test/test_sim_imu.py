@@ -13,8 +13,9 @@ import pytest
 
 from rlg_nodes.drivers.mpu6050 import Mounting
 from rlg_nodes.sim_imu import SimulatedImu
+from rlg_sim.units import STANDARD_GRAVITY_M_S2
 
-G = 9.80665
+G = STANDARD_GRAVITY_M_S2
 DT = 0.001
 TOUCHDOWN_S = 1.7
 

@@ -13,8 +13,9 @@ from rlg_sim.tilt_filter import (
     accel_trust,
     quaternion_from_roll_pitch,
 )
+from rlg_sim.units import STANDARD_GRAVITY_M_S2
 
-G = 9.80665
+G = STANDARD_GRAVITY_M_S2
 ACCEL_STD = 0.04  # m/s^2 per sample (MPU-6050 at 94 Hz bandwidth)
 GYRO_STD = 9e-4  # rad/s per sample
 

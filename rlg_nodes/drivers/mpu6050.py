@@ -90,7 +90,7 @@ def decode_data_block(block: Sequence[int]) -> tuple[int, ...]:
 
 def raw_to_mps2(raw: int, lsb_per_g: float) -> float:
     """Accelerometer counts -> specific force in m/s^2 (lsb_per_g from ACCEL_RANGES)."""
-    return raw * (regs.STANDARD_GRAVITY_MPS2 / lsb_per_g)
+    return raw * (regs.STANDARD_GRAVITY_M_S2 / lsb_per_g)
 
 
 def raw_to_rad_s(raw: int, lsb_per_dps: float) -> float:
@@ -234,7 +234,7 @@ class GyroCalibrator:
         samples: int = 200,
         max_gyro_std_rad_s: float = 0.01,
         max_accel_std_mps2: float = 0.2,
-        gravity_mps2: float = regs.STANDARD_GRAVITY_MPS2,
+        gravity_mps2: float = regs.STANDARD_GRAVITY_M_S2,
     ) -> None:
         if samples < 2:
             raise ValueError(f"calibration samples = {samples}: expected at least 2")

@@ -10,6 +10,10 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
+# The g of the datasheet's LSB/g figures (standard gravity, m/s^2), defined once for the
+# package; imported here because every count <-> m/s^2 conversion goes through this map.
+from rlg_sim.units import STANDARD_GRAVITY_M_S2
+
 
 @dataclass(frozen=True)
 class Register:
@@ -104,9 +108,6 @@ BLOCK_MAX = 32
 TEMP_LSB_PER_C = 340.0
 TEMP_OFFSET_C = 36.53
 
-#: g of the datasheet's LSB/g figures (standard gravity), m/s^2.
-STANDARD_GRAVITY_MPS2 = 9.80665
-
 
 @dataclass(frozen=True)
 class RangeSetting:
@@ -169,5 +170,5 @@ GYRO_ZERO_RATE_TOLERANCE_DPS = 20.0
 #: Gyroscope sensitivity to linear acceleration, deg/s per g.
 GYRO_G_SENSITIVITY_DPS_PER_G = 0.1
 
-ACCEL_NOISE_DENSITY_MPS2_PER_SQRT_HZ = ACCEL_NOISE_DENSITY_G_PER_SQRT_HZ * STANDARD_GRAVITY_MPS2
+ACCEL_NOISE_DENSITY_MPS2_PER_SQRT_HZ = ACCEL_NOISE_DENSITY_G_PER_SQRT_HZ * STANDARD_GRAVITY_M_S2
 GYRO_NOISE_DENSITY_RAD_S_PER_SQRT_HZ = math.radians(GYRO_NOISE_DENSITY_DPS_PER_SQRT_HZ)

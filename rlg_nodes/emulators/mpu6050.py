@@ -103,7 +103,7 @@ class Mpu6050Emulator:
         self._stage1 = np.zeros(7)
         self._stage2 = np.zeros(7)
         self._settled = False  # the first latch starts the filters at the true value
-        self._g_sens = math.radians(regs.GYRO_G_SENSITIVITY_DPS_PER_G) / regs.STANDARD_GRAVITY_MPS2
+        self._g_sens = math.radians(regs.GYRO_G_SENSITIVITY_DPS_PER_G) / regs.STANDARD_GRAVITY_M_S2
         self._noise_buf = np.empty((0, 7))
         self._noise_i = 0
         self._counts = np.empty(7)
@@ -119,7 +119,8 @@ class Mpu6050Emulator:
         self.transfers = 0
         self.samples_latched = 0
         self._who_am_i = regs.WHO_AM_I_MPU6050
-        self.set_motion((0.0, 0.0, regs.STANDARD_GRAVITY_MPS2), (0.0, 0.0, 0.0))
+        # at rest on a bench: no model here to give a local gravity, so the nominal one
+        self.set_motion((0.0, 0.0, regs.STANDARD_GRAVITY_M_S2), (0.0, 0.0, 0.0))
         self._power_on_reset()
 
     # -- the smbus2 interface -----------------------------------------------------------
@@ -298,7 +299,7 @@ class Mpu6050Emulator:
         self.dlpf = dlpf
         self._period_s = (1 + self._regs[Reg.SMPLRT_DIV]) / dlpf.gyro_output_rate_hz
         scale = np.empty(7)  # SI (and C) -> counts
-        scale[0:3] = lsb_a / regs.STANDARD_GRAVITY_MPS2
+        scale[0:3] = lsb_a / regs.STANDARD_GRAVITY_M_S2
         scale[3] = regs.TEMP_LSB_PER_C
         scale[4:7] = lsb_g * 180.0 / math.pi
         sigma = np.empty(7)  # noise standard deviation in counts
