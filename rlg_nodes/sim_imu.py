@@ -47,9 +47,13 @@ class SimulatedImu:
     impacts clip 2 g). q_angle, q_bias, r_measure, r_rate_hz: filter noises (SI, see
     TiltEstimator; r_measure applies at r_rate_hz, None: per sample).
     calibration_samples: stationary gyro calibration before the first step, with the base at
-    rest under ``initial_specific_force_body_mps2`` (0 skips it and leaves the raw zero-rate
-    offset to the filter's bias state). emulator_options: extra Mpu6050Emulator keywords
-    (gyro_bias_rad_s, accel_bias_mps2, noise, error_rate, ...).
+    rest under ``initial_specific_force_body_mps2`` [m/s^2] (0 skips it and leaves the raw
+    zero-rate offset to the filter's bias state); the default, standard gravity, is a chip at
+    rest on a bench, and a landing passes its model's gravity (imu_options_from_config).
+    gravity_mps2 stays standard gravity: it is the prototype software's g (the filter's trust
+    test, the calibration's angle noise), which does not know the model's.
+    emulator_options: extra Mpu6050Emulator keywords (gyro_bias_rad_s, accel_bias_mps2, noise,
+    error_rate, ...).
     """
 
     def __init__(
@@ -179,12 +183,16 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
     """SimulatedImu options (and rate_hz) from the parameter file's imu_node section.
 
     Only the settings that shape the simulated measurement are taken: chip ranges, DLPF,
-    rate, mounting and the filter noises; the rest (bus, address, retries) are hardware.
+    rate, mounting and the filter noises; the rest (bus, address, retries) are hardware. The
+    gyro calibration's rest specific force is the model's gravity (``gravity_m_s2`` of the
+    ``/**`` section, when the file has it): the gear waits on the pad, or hovers, in the
+    simulated world, where the accelerometer feels that gravity and not the unit g the chip
+    counts in (9.81 against 9.80665 m/s^2).
     """
     from rlg_sim.config import default_config_path, read_sections
 
-    section = read_sections(path if path is not None else default_config_path()).get(
-        "imu_node", {})
+    sections = read_sections(path if path is not None else default_config_path())
+    section = sections.get("imu_node", {})
     names = {
         "rate_hz": "rate_hz",
         "accel_range_g": "accel_range_g",
@@ -202,4 +210,7 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
     if "mount_forward_axis" in section or "mount_up_axis" in section:
         out["mounting"] = Mounting(forward=section.get("mount_forward_axis", "+x"),
                                    up=section.get("mount_up_axis", "+z"))
+    gravity = sections.get("/**", {}).get("gravity_m_s2")
+    if gravity is not None:
+        out["initial_specific_force_body_mps2"] = (0.0, 0.0, float(gravity))
     return out

@@ -48,6 +48,28 @@ def test_imu_sees_gravity_and_the_roll_rate():
     assert rate[0].tolist() == [0.5, 0.0, 0.0]
 
 
+def test_the_gyro_is_calibrated_under_the_models_gravity():
+    """The gear waits for its gyro calibration in the simulated world, so the accelerometer
+    feels the model's gravity (the file's gravity_m_s2, 9.81), not the unit g (9.80665)."""
+    from rlg_nodes.sim_imu import SimulatedImu
+    from rlg_sim.units import STANDARD_GRAVITY_M_S2
+
+    options = imu_options_from_config(None)
+    options.pop("rate_hz")
+    assert options["initial_specific_force_body_mps2"] == (0.0, 0.0, PARAMS.leg.g)
+    # The mean of 5000 noisy samples is good to about 1e-3 m/s^2, a third of the difference.
+    imu = SimulatedImu(**options, calibration_samples=5000)
+    z = imu.calibration.mean_accel_mps2[2]
+    assert abs(z - PARAMS.leg.g) < 1.5e-3 < abs(z - STANDARD_GRAVITY_M_S2)
+
+
+def test_a_file_with_only_the_imu_section_still_gives_imu_options(tmp_path):
+    """Without the model's gravity in the file, the calibration rests under the default."""
+    path = tmp_path / "imu_only.yaml"
+    path.write_text("imu_node:\n  ros__parameters:\n    rate_hz: 100.0\n")
+    assert imu_options_from_config(str(path)) == {"rate_hz": 100.0}
+
+
 def test_a_faster_imu_estimates_the_roll_at_least_as_well():
     """With the filter's R a noise density (filter_r_rate_hz), raising the IMU rate from
     200 Hz to 1 kHz does not degrade the roll estimate; with a per-sample R it does."""
