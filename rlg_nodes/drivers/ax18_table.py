@@ -261,7 +261,7 @@ _TORQUE = torque_limit_to_fraction
 CONTROL_TABLE: tuple[Entry, ...] = (
     _e("model_number", 0, 2, "R", "EEPROM", AX18_MODEL_NUMBER),
     _e("firmware_version", 2, 1, "R", "EEPROM", 0),
-    _e("id", 3, 1, "RW", "EEPROM", 1, 0, 253),
+    _e("id", 3, 1, "RW", "EEPROM", 1, 0, MAX_SERVO_ID),
     _e("baud_rate", 4, 1, "RW", "EEPROM", 1, 0, 254, "bit/s",
        lambda raw: 2_000_000 / (raw + 1)),
     _e("return_delay_time", 5, 1, "RW", "EEPROM", 250, 0, 254, "s", _DELAY),
@@ -375,8 +375,9 @@ class JointCalibration:
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise ValueError(f"{self.name}: direction {self.direction!r}: expected 1 or -1")
-        if not 0 <= self.servo_id <= 253:
-            raise ValueError(f"{self.name}: servo id {self.servo_id!r}: expected 0..253")
+        if not 0 <= self.servo_id <= MAX_SERVO_ID:
+            raise ValueError(f"{self.name}: servo id {self.servo_id!r}: expected "
+                             f"0..{MAX_SERVO_ID}")
         for what in ("zero_offset_rad", "lower_rad", "upper_rad"):
             if not math.isfinite(getattr(self, what)):
                 raise ValueError(f"{self.name}: {what} must be finite")

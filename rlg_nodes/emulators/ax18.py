@@ -449,8 +449,8 @@ class ServoBusEmulator:
             raise ValueError(f"baud {baud!r}: expected a positive bit rate")
         self.servos: dict[int, Ax18Servo] = {}
         for i in ids:
-            if not 0 <= i <= 253:
-                raise ValueError(f"servo id {i}: expected 0..253")
+            if not 0 <= i <= t.MAX_SERVO_ID:
+                raise ValueError(f"servo id {i}: expected 0..{t.MAX_SERVO_ID}")
             servo = Ax18Servo(i, model)
             if return_delay_us is not None:
                 servo._set("return_delay_time", t.us_to_return_delay(return_delay_us))
