@@ -47,9 +47,13 @@ class SimulatedImu:
     impacts clip 2 g). q_angle, q_bias, r_measure, r_rate_hz: filter noises (SI, see
     TiltEstimator; r_measure applies at r_rate_hz, None: per sample).
     calibration_samples: stationary gyro calibration before the first step, with the base at
-    rest under ``initial_specific_force_body_mps2`` (0 skips it and leaves the raw zero-rate
-    offset to the filter's bias state). emulator_options: extra Mpu6050Emulator keywords
-    (gyro_bias_rad_s, accel_bias_mps2, noise, error_rate, ...).
+    rest under ``initial_specific_force_body_mps2`` [m/s^2] (0 skips it and leaves the raw
+    zero-rate offset to the filter's bias state); the default, standard gravity, is a chip at
+    rest on a bench, and a landing passes its model's gravity (imu_options_from_config).
+    gravity_mps2 stays standard gravity: it is the prototype software's g (the filter's trust
+    test, the calibration's angle noise), which does not know the model's.
+    emulator_options: extra Mpu6050Emulator keywords (gyro_bias_rad_s, accel_bias_mps2, noise,
+    error_rate, ...).
     """
 
     def __init__(
@@ -65,9 +69,9 @@ class SimulatedImu:
         q_bias: float = LANDING_Q_BIAS_RAD2_PER_S3,
         r_measure: float = LANDING_R_MEASURE_RAD2,
         r_rate_hz: float | None = 200.0,
-        gravity_mps2: float = regs.STANDARD_GRAVITY_MPS2,
+        gravity_mps2: float = regs.STANDARD_GRAVITY_M_S2,
         calibration_samples: int = 500,
-        initial_specific_force_body_mps2: Sequence[float] = (0.0, 0.0, regs.STANDARD_GRAVITY_MPS2),
+        initial_specific_force_body_mps2: Sequence[float] = (0.0, 0.0, regs.STANDARD_GRAVITY_M_S2),
         emulator_options: dict[str, Any] | None = None,
     ) -> None:
         self.mounting = mounting if mounting is not None else Mounting()
@@ -180,12 +184,18 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
     imu_node reads it (validated, the table's defaults for keys the file leaves out).
 
     Only the settings that shape the simulated measurement are taken: chip ranges, DLPF,
-    rate, mounting and the filter noises; the rest (bus, address, retries) are hardware.
-    Raises ConfigError naming the key.
+    rate, mounting and the filter noises; the rest (bus, address, retries) are hardware. The
+    gyro calibration's rest specific force is the model's gravity (``gravity_m_s2`` of the
+    ``/**`` section, when the file has it): the gear waits on the pad, or hovers, in the
+    simulated world, where the accelerometer feels that gravity and not the unit g the chip
+    counts in (9.81 against 9.80665 m/s^2). Raises ConfigError naming the key.
     """
     from rlg_nodes.node_params import section_values
+    from rlg_sim.config import default_config_path, read_sections
+    from rlg_sim.param_table import MODEL
 
-    section = section_values(path, "imu_node")
+    sections = read_sections(path if path is not None else default_config_path())
+    section = section_values(path, "imu_node", sections)
     names = {
         "rate_hz": "rate_hz",
         "accel_range_g": "accel_range_g",
@@ -200,4 +210,8 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
     out = {mine: section[key] for key, mine in names.items()}
     out["r_rate_hz"] = out["r_rate_hz"] or None  # 0: per sample
     out["mounting"] = Mounting(forward=section["mount_forward_axis"], up=section["mount_up_axis"])
+    gravity = sections.get("/**", {}).get("gravity_m_s2")
+    if gravity is not None:
+        gravity = MODEL[("/**", "gravity_m_s2")].check(gravity)
+        out["initial_specific_force_body_mps2"] = (0.0, 0.0, gravity)
     return out

@@ -53,10 +53,6 @@ INST_REG_WRITE = 0x04
 INST_ACTION = 0x05
 INST_FACTORY_RESET = 0x06
 INST_SYNC_WRITE = 0x83
-KNOWN_INSTRUCTIONS = {
-    INST_PING, INST_READ, INST_WRITE, INST_REG_WRITE, INST_ACTION, INST_FACTORY_RESET,
-    INST_SYNC_WRITE,
-}
 
 #: Longest step of the motion model [s]; longer advances are split into equal steps.
 _MAX_STEP_S = 0.005
@@ -453,8 +449,8 @@ class ServoBusEmulator:
             raise ValueError(f"baud {baud!r}: expected a positive bit rate")
         self.servos: dict[int, Ax18Servo] = {}
         for i in ids:
-            if not 0 <= i <= 253:
-                raise ValueError(f"servo id {i}: expected 0..253")
+            if not 0 <= i <= t.MAX_SERVO_ID:
+                raise ValueError(f"servo id {i}: expected 0..{t.MAX_SERVO_ID}")
             servo = Ax18Servo(i, model)
             if return_delay_us is not None:
                 servo._set("return_delay_time", t.us_to_return_delay(return_delay_us))
@@ -872,10 +868,3 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(remaining - 0.0003)
     while time.monotonic() < deadline:
         pass
-
-
-def wire_time_s(instruction_bytes: int, status_bytes: int, baud: int,
-                return_delay_s: float = 0.0) -> float:
-    """Time [s] one transaction occupies the bus: bytes at 10 bits each plus the return delay."""
-    return (instruction_bytes + status_bytes) * 10.0 / baud + (return_delay_s if status_bytes
-                                                                 else 0.0)
