@@ -71,10 +71,9 @@ from rlg_sim.config import (
     load_flat,
     validate_model_values,
 )
-from rlg_sim.controllers import JointPid, ThrustController
-from rlg_sim.landing import holding_torque
 from rlg_sim.params import Params, from_flat
 from rlg_sim.plant import JOINT_NAMES, LEGS, Plant
+from rlg_sim.stepper import LandingStepper
 
 #: Joint limits of the simulated servos [rad] (servo_bridge's prototype values).
 LOWER_LIMITS = [1.2, -2.6, 1.2, -2.6]
@@ -313,9 +312,8 @@ class SimPlant(Node):
 
     def reset_scenario(self) -> None:
         """The gear at its start height in the descent posture, descending; clock unchanged."""
-        p = self.params
-        self.plant = Plant(p)
-        s = self.plant.state
+        plant = Plant(self.params)
+        s = plant.state
         if self.bus is not None:
             # Real servos rest on their 0.29 degree grid, and servo_bridge holds the grid
             # position it reads at start-up: start there, or that first goal is a torque step.
@@ -323,11 +321,10 @@ class SimPlant(Node):
                 servo = ax.ticks_to_rad(ax.rad_to_ticks(s.q.reshape(4)[j] / cal.direction
                                                         + cal.zero_offset_rad))
                 s.q.reshape(4)[j] = cal.direction * (servo - cal.zero_offset_rad)
-        self.pid = JointPid(p.joint_pid, 1, q_ref0=s.q)
-        self.pid.reset(holding_torque(self.plant))
-        s.tau[...] = self.pid.tau_i
-        self.thrust = ThrustController(p.scenario, p.base.mass, p.leg.g, 1)
-        self.q_posture = s.q.copy()
+        # The loop of `rlg sim`, its controller half (detector, level law) in other nodes:
+        # this node advances it with the commanded references.
+        self.stepper = LandingStepper(self.params, plant=plant)
+        self.q_posture = self.stepper.q_posture
         self._bus_targets = list(self.q_posture.reshape(4))
         self.t0 = self.t
         self.imu = SimulatedImu(seed=self.p["imu_seed"], **self.imu_options)
@@ -340,6 +337,11 @@ class SimPlant(Node):
         self.sup.set_torque(True, self.t)
         if self.bus is not None:
             self._sync_servo_bus(list(s.q.reshape(4)))
+
+    @property
+    def plant(self) -> Plant:
+        """The simulated gear (the stepper's plant)."""
+        return self.stepper.plant
 
     # -- callbacks ------------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
@@ -460,8 +462,7 @@ class SimPlant(Node):
             self.warn.warning("lockstep", f"no joint_commands for the IMU sample within "
                               f"lockstep_timeout_s = {self.p['lockstep_timeout_s']:g} s: "
                               "running on until the controller answers again")
-        p, s = self.params, self.plant.state
-        dt = p.control_dt
+        s = self.plant.state
         # Servo targets (held at the present position by the watchdog when commands stop).
         if self.bus is not None:
             q_ref = np.array(self._bus_targets).reshape(1, 2, 2)
@@ -469,11 +470,8 @@ class SimPlant(Node):
             q_ref = np.array([tg.position_rad if tg is not None else q0 for tg, q0 in
                               zip(self.sup.targets, self.q_posture.reshape(4), strict=True)])
             q_ref = q_ref.reshape(1, 2, 2)
-        tau_i = self.pid.update(q_ref, s.q, s.tau, dt)
-        thrust = self.thrust.update(self.t - self.t0, s.vel.imag, s.contact.ever.any(axis=1))
-        for _ in range(p.physics_substeps):
-            self.plant.step(p.physics_dt, q_ref, self.pid.qd_ref, tau_i, thrust)
-        self.t += dt
+        self.stepper.advance(q_ref)
+        self.t += self.params.control_dt
         self._steps += 1
         stamp = Time(nanoseconds=int(round(self.t * 1e9))).to_msg()
         positions = list(s.q.reshape(4))
