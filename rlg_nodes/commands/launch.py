@@ -170,113 +170,51 @@ def _stamp_s(msg: Any) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def _time_where(t: np.ndarray, flag: np.ndarray) -> float:
-    """Seconds during which `flag` held, each sample standing for the time to the next."""
-    if len(t) < 2:
-        return 0.0
-    return float(np.sum(np.diff(t)[flag[:-1]]))
-
-
 def summarize(series: dict[str, list], params: Any, duration: float, wall_s: float) -> dict:
-    """The `rlg sim` summary from recorded topics (times in sim seconds)."""
-    from rlg_sim.landing import (
-        LEVEL_TOLERANCE_RAD,
-        OUTCOMES,
-        TOUCHDOWN_WINDOW_S,
-        classify_outcome,
-    )
-    from rlg_sim.plant import JOINT_NAMES, LEGS
+    """The `rlg sim` summary from recorded topics (times in sim seconds).
 
-    def arr(key):
+    The topics' samples go to rlg_sim.metrics.summarize, the headless run's own formulas.
+    """
+    from rlg_sim import metrics
+
+    def arr(key: str, width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         rows = series[key]
-        return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows], dtype=float))
+        t = np.array([r[0] for r in rows], dtype=float)
+        v = np.array([r[1] for r in rows], dtype=float)
+        return t, (v.reshape(len(rows), width) if width else v)
 
-    def num(x, nd=6):
-        return None if x is None or not np.isfinite(x) else round(float(x), nd)
-
-    # First contact: the earliest stamp with a normal force under either foot; on a tie, the
-    # foot pressed harder (as run_landing decides).
-    touchdown, first, first_normal = math.inf, None, 0.0
-    for name in LEGS:
-        t_c, c = arr(f"contact_{name}")
-        hit = np.flatnonzero(c[:, 0] > 0) if len(c) else []
-        if len(hit) and (t_c[hit[0]] < touchdown or
-                         (t_c[hit[0]] == touchdown and c[hit[0], 0] > first_normal)):
-            touchdown, first, first_normal = float(t_c[hit[0]]), name, float(c[hit[0], 0])
-    td_rows = [t for t, v in series["touchdown"] if v]
-    lc_trigger = min(td_rows) if td_rows else math.inf
     t_r, roll = arr("roll")
-    unlevel = t_r[np.abs(roll) > LEVEL_TOLERANCE_RAD]
-    last_unlevel = unlevel.max() if len(unlevel) else -math.inf
-    settled = math.isfinite(touchdown) and len(t_r) and last_unlevel < t_r[-1]
-    settle = max(last_unlevel - touchdown, 0.0) if settled else math.inf
-    t_q, q = arr("q")
-    _, effort = arr("effort")
-    leg = params.leg
-    qq = q.reshape(-1, 2, 2)
-    length = leg.L1 * np.sin(qq[..., 0]) + leg.L2 * np.sin(qq[..., 0] + qq[..., 1])
-    change = {k: None for k in LEGS}
-    if math.isfinite(touchdown) and len(t_q):
-        k0 = min(np.searchsorted(t_q, touchdown), len(t_q) - 1)
-        change = {name: num(length[-1, i] - length[k0, i]) for i, name in enumerate(LEGS)}
+    t_q, q = arr("q", 4)
+    _, effort = arr("effort", 4)
+    contacts = [arr(f"contact_{leg}", 2) for leg in ("left", "right")]
+    td_rows = [t for t, v in series["touchdown"] if v]
     slip_rows = series["slip"]
-    slip = slip_rows[-1][1] if slip_rows else [math.nan] * 4
-    slide = slip[2:4] if len(slip) >= 4 else [math.nan, math.nan]
-    peak = np.abs(effort).max(axis=0) if len(effort) else np.full(4, math.nan)
-    # Time at the motor limit (within one load-register step: efforts come through it) and
-    # time the level controller was pinned, from the samples' spacing.
-    tmax = params.joint_pid.max_torque
-    torque_sat = _time_where(t_q, (np.abs(effort) >= tmax * (1.0 - 1.0 / 1023)).any(axis=1)
-                             if len(effort) else np.zeros(0, bool))
+    slip = list(slip_rows[-1][1]) if slip_rows else []
+    slip = (slip + [math.nan] * 4)[:4]
     lc_rows = series["lc_state"]
-    t_lc = np.array([r[0] for r in lc_rows])
-    lc = [r[1] for r in lc_rows]
-    pinned = np.array([len(v) > 8 and v[7] > 0.5 and v[8] > 0.5 for v in lc], dtype=bool)
-    reach_sat = _time_where(t_lc, pinned)
-    final_y = float(lc[-1][2]) if lc else math.nan
-    tipped = bool(len(roll) and np.abs(roll).max() > params.scenario.tip_over_roll)
-    metrics = {  # as run_landing's, batch 1: the same classification
-        "touchdown_s": np.array([touchdown]), "tipped_over": np.array([tipped]),
-        "slide_path_m": np.array([slide], dtype=float), "level_settle_s": np.array([settle]),
-        "torque_saturated_s": np.array([torque_sat]), "reach_saturated_s": np.array([reach_sat])}
-    outcome = OUTCOMES[int(classify_outcome(metrics, params.envelope)[0])]
-    out = {
-        "touchdown_s": num(touchdown),
-        "first_contact": first,
-        "lc_trigger_s": num(lc_trigger),
-        "level_settle_s": num(settle),
-        "final_roll_deg": num(math.degrees(roll[-1])) if len(roll) else None,
-        "max_abs_roll_deg": num(math.degrees(np.abs(roll).max())) if len(roll) else None,
-        "tipped_over": tipped,
-        "peak_joint_torque_nm": num(peak.max()),
-        "peak_joint_torque_by_joint_nm": {n: num(peak[j]) for j, n in enumerate(JOINT_NAMES)},
-        "torque_limit_nm": params.joint_pid.max_torque,
-        "leg_height_change_m": change,
-        "slip_m": {name: num(slip[i]) for i, name in enumerate(LEGS)},
-        "slide_path_m": {name: num(slide[i]) for i, name in enumerate(LEGS)},
-        "final_height_change_m": num(final_y),
-        "torque_saturated_s": num(torque_sat),
-        "reach_saturated_s": num(reach_sat),
-        "outcome": outcome,
-        "level_law": params.level.law,
-        "sim_duration_s": num(float(t_r[-1]) if len(t_r) else 0.0, 3),
-        "wall_s": round(wall_s, 4),
-        "physics_steps": int(round(duration / params.physics_dt)),
-        "physics_dt_s": params.physics_dt,
-        "control_rate_hz": params.control_rate_hz,
-        "roll_source": "imu",
-        "samples": {k: len(v) for k, v in series.items()},
-    }
+    # active (7) and clamped (8) in level_controller/state's layout
+    pinned = [len(v) > 8 and v[7] > 0.5 and v[8] > 0.5 for _, v in lc_rows]
     t_e, est = arr("roll_est")
-    if len(t_e) and len(t_r) > 1:
-        true_at = np.interp(t_e, t_r, roll)
-        err = np.abs(est - true_at)
-        near = (t_e >= touchdown) & (t_e <= touchdown + TOUCHDOWN_WINDOW_S)
-        out["roll_estimate_rms_error_deg"] = num(math.degrees(np.sqrt(np.mean(err**2))))
-        out["roll_estimate_max_error_deg"] = num(math.degrees(err.max()))
-        out["roll_estimate_touchdown_max_error_deg"] = num(
-            math.degrees(err[near].max()) if near.any() else 0.0)
-    return out
+    return metrics.summarize(
+        params,
+        roll_t=t_r, roll=roll,
+        contact_t=tuple(t for t, _ in contacts), normal=tuple(c[:, 0] for _, c in contacts),
+        joint_t=t_q, q=q, effort=effort,
+        lc_trigger_s=min(td_rows) if td_rows else math.inf,
+        slip=slip[:2], slide_path=slip[2:],
+        final_height_change=float(lc_rows[-1][1][2]) if lc_rows else math.nan,
+        lc_t=[t for t, _ in lc_rows], lc_pinned=pinned,
+        torque_tolerance=1.0 / 1023,  # efforts come through the load register
+        estimate_t=t_e, estimate=est,
+        run={
+            "sim_duration_s": metrics.json_number(float(t_r[-1]) if len(t_r) else 0.0, 3),
+            "wall_s": round(wall_s, 4),
+            "physics_steps": int(round(duration / params.physics_dt)),
+            "physics_dt_s": params.physics_dt,
+            "control_rate_hz": params.control_rate_hz,
+            "roll_source": "imu",
+            "samples": {k: len(v) for k, v in series.items()},
+        })
 
 
 class GraphNotReadyError(RuntimeError):
