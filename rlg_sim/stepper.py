@@ -107,7 +107,7 @@ class LandingStepper:
         efforts the servos report, switches the level law on at detected touchdown and,
         once it is on, turns its height change into joint references (clamped to the reach).
         """
-        s, t, level = self.plant.state, self.t, self.level
+        s, t, level = self.plant.state, self.k * self.dt, self.level
         if roll is None:
             roll = s.roll
         else:
@@ -137,17 +137,17 @@ class LandingStepper:
         p, s = self.params, self.plant.state
         if q_ref is None:
             q_ref = self.q_ref
-        else:
+        elif q_ref is not self.q_ref:  # (the per-period cost counts: no call when it is)
             self.q_ref = q_ref = np.asarray(q_ref, dtype=float)
-        dt, h = self.dt, p.physics_dt
+        dt, h, t = self.dt, p.physics_dt, self.k * self.dt
         tau_i = self.pid.update(q_ref, s.q, s.tau, dt)
         qd_ref = self.pid.qd_ref
         # The rotor unloads when the gear touches (the helicopter's side, not the detector's).
-        self.thrust = self.thrust_ctl.update(self.t, s.vel.imag, s.contact.ever.any(axis=1))
+        self.thrust = self.thrust_ctl.update(t, s.vel.imag, s.contact.ever.any(axis=1))
         for _ in range(p.physics_substeps):
             self.plant.step(h, q_ref, qd_ref, tau_i, self.thrust)
         level = self.level
-        self.metrics.update(self.t + dt, s, dt, level.clamped, self.reach_clamped, level.active)
+        self.metrics.update(t + dt, s, dt, level.clamped, self.reach_clamped, level.active)
         if self._series is not None:
             self._record(self.k)
         self.k += 1
