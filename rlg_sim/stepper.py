@@ -40,7 +40,11 @@ def holding_torque(plant: Plant) -> NDArray:
     return bias_forces(s.q, np.zeros_like(s.qd), plant.params.leg, gravity=(0.0, -g))
 
 
-#: The recorded series, per control period: name -> (shape after (n, B), dtype).
+#: The recorded series, per control period: name -> (shape after (n, B), dtype). roll and
+#: roll_measured (the controller's input) [rad], y_inc [m] the level law's height change,
+#: lc_active (law on), lc_clamped (its output pinned or a foot target pulled into the reach),
+#: q, q_ref [rad] and tau [N m] in joint order, normal and friction [N] per foot, base [m]
+#: the CoM as x + 1j y, thrust [N].
 SERIES = {
     "roll": ((), float), "roll_measured": ((), float), "y_inc": ((), float),
     "lc_active": ((), bool), "lc_clamped": ((), bool), "q": ((4,), float),
@@ -64,7 +68,8 @@ class LandingStepper:
                  conditions: Conditions | None = None, plant: Plant | None = None,
                  record: int = 0) -> None:
         if conditions is None:
-            conditions = Conditions.from_params(params, batch)
+            conditions = (plant.conditions if plant is not None
+                          else Conditions.from_params(params, batch))
         self.params = params
         self.batch = batch
         self.conditions = cd = conditions
