@@ -22,6 +22,7 @@ from std_srvs.srv import Trigger
 
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params
+from rlg_sim.metrics import leg_vertical_length
 
 P = load_params()
 
@@ -113,8 +114,7 @@ def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path):
         assert max(roll) < 15.0
         # ... and the controller's commands reached the plant through the bridge: the uphill
         # leg is shorter than the downhill one by about the slope under the stance.
-        q = np.array(seen["q"][-1]).reshape(2, 2)
-        length = P.leg.L1 * np.sin(q[:, 0]) + P.leg.L2 * np.sin(q[:, 0] + q[:, 1])
+        length = leg_vertical_length(np.array(seen["q"][-1]).reshape(2, 2), P.leg)
         assert length[1] - length[0] > 0.03
         assert all(p.poll() is None for p in procs)
     finally:
