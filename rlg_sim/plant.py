@@ -293,12 +293,6 @@ class Plant:
         self.time += h
 
     # -- derived quantities -------------------------------------------------------------
-    def leg_vertical_length(self) -> NDArray:
-        """Vertical hip-to-foot length [m] of each leg in its hip frame, -y of eq. 8, (B, 2)."""
-        L1, L2 = self.params.leg.L1, self.params.leg.L2
-        q = self.state.q
-        return L1 * np.sin(q[..., 0]) + L2 * np.sin(q[..., 0] + q[..., 1])
-
     def imu_motion(self) -> tuple[NDArray, NDArray]:
         """What an IMU at the base's CoM senses, in REP 103 body axes (x forward, y left, z up).
 

@@ -64,10 +64,13 @@ def test_the_gyro_is_calibrated_under_the_models_gravity():
 
 
 def test_a_file_with_only_the_imu_section_still_gives_imu_options(tmp_path):
-    """Without the model's gravity in the file, the calibration rests under the default."""
+    """Without the model's gravity in the file, the calibration rests under the default; the
+    keys the section leaves out are imu_node's defaults (the parameter table's)."""
     path = tmp_path / "imu_only.yaml"
     path.write_text("imu_node:\n  ros__parameters:\n    rate_hz: 100.0\n")
-    assert imu_options_from_config(str(path)) == {"rate_hz": 100.0}
+    options = imu_options_from_config(str(path))
+    assert "initial_specific_force_body_mps2" not in options
+    assert options["rate_hz"] == 100.0 and options["accel_range_g"] == 8
 
 
 def test_a_faster_imu_estimates_the_roll_at_least_as_well():

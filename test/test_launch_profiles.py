@@ -87,6 +87,9 @@ def test_launcher_process_takes_the_profiles_discovery_range(monkeypatch, profil
 def test_hardware_launch_without_the_servos_says_which_node_stopped_and_why(ros_env, tmp_path):
     config = yaml.safe_load(Path(default_config_path()).read_text())
     config["servo_bridge"]["ros__parameters"]["port"] = str(tmp_path / "no-such-port")
+    # the IMU is there (emulated): only the servos are missing, so servo_bridge is the node
+    # that stops (with no /dev/i2c-1 here, imu_node and servo_bridge would race to stop first)
+    config["imu_node"]["ros__parameters"]["device"] = "emulated"
     path = tmp_path / "gear.yaml"
     path.write_text(yaml.safe_dump(config))
     res = subprocess.run([sys.executable, "-m", "rlg_nodes.cli", "launch", "hardware",

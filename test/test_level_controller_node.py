@@ -173,6 +173,7 @@ def test_pi_rate_load_law_acts_on_the_gyro_and_the_hip_loads(ros_env, tmp_path):
                                  and touchdown.get_subscription_count() > 0, 60)
         t1, _ = inverse_kinematics(P.foot_x, P.foot_y, P.leg)
         touchdown.publish(Bool(data=True))
+        sent = [0]  # samples so far: their stamps are 5 ms apart (the law's time step)
 
         def level_with(rate, hips):
             """Feed level samples with this gyro rate and these hip efforts until the left
@@ -186,6 +187,9 @@ def test_pi_rate_load_law_acts_on_the_gyro_and_the_hip_loads(ros_env, tmp_path):
                 msg = Imu()
                 msg.orientation.w = 1.0
                 msg.angular_velocity.x = rate
+                sent[0] += 1
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(5_000_000 * sent[0],
+                                                                        10**9)
                 imu.publish(msg)
                 client.spin_for(0.005)
                 return len(commands) > n + 40

@@ -16,14 +16,13 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from rlg_sim import metrics
 from rlg_sim.figures import Trace
+from rlg_sim.metrics import LEVEL_TOLERANCE_RAD
 from rlg_sim.plant import JOINT_NAMES, LEGS
 
 from .format import BagError
 from .reading import LandingSignals
-
-#: |roll| at or below this counts as level [rad] (rlg sim's definition, 1 degree).
-LEVEL_TOLERANCE_RAD = math.radians(1.0)
 
 
 def _step_at(t: NDArray, event_t: NDArray, event_v: NDArray) -> NDArray:
@@ -86,22 +85,12 @@ def _signal(tr: Trace, name: str) -> NDArray:
 
 
 def settle_time(t: NDArray, x: NDArray, band: float, target: float | None = None) -> float | None:
-    """Time [s] from t = 0 after which |x - target| stays within band to the end.
-
-    target defaults to the final value (mean of the last 5 % of samples); None when the
-    signal is outside the band at the end. t is touchdown-aligned: settle before 0 counts 0.
-    """
-    if len(t) == 0:
-        return None
-    if target is None:
-        target = float(np.mean(x[-max(1, len(x) // 20):]))
-    outside = np.abs(x - target) > band
-    if outside[-1]:
-        return None
-    idx = np.nonzero(outside)[0]
-    if len(idx) == 0:
-        return 0.0
-    return max(float(t[idx[-1] + 1]), 0.0) if idx[-1] + 1 < len(t) else None
+    """Time [s] from t = 0 after which |x - target| stays within band to the end; None when
+    the signal is outside the band at the end. target None: the final value. t is
+    touchdown-aligned (settle before 0 counts 0). The landing's own rule
+    (rlg_sim.metrics.settle_time), so `rlg compare` and `rlg sim` report the same settle."""
+    settle = metrics.settle_time(t, x, band, target=target)
+    return settle if math.isfinite(settle) else None
 
 
 def lag_by_xcorr(a: NDArray, b: NDArray, dt: float, max_lag_s: float) -> float:

@@ -141,7 +141,7 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
     quaternion, what the prototype measures) or "auto" (sim/roll when recorded, else imu).
     Topics are matched by their contract name under any namespace.
     """
-    from rlg_sim.leg import forward_kinematics
+    from rlg_sim.metrics import leg_vertical_length
 
     if roll_source not in ("auto", "sim", "imu"):
         raise BagError(f"roll source {roll_source!r}: expected auto, sim or imu")
@@ -244,8 +244,7 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
     contact_s = min((when(c) for c in contact), default=None)
     q = np.asarray(q_rows, dtype=float)
     effort = np.asarray(e_rows, dtype=float)
-    _, y = forward_kinematics(q.reshape(-1, 2, 2), leg)
-    leg_length = -np.asarray(y)  # vertical length: -y of eq. 8 in each hip frame
+    leg_length = leg_vertical_length(q.reshape(-1, 2, 2), leg)
     touchdown_s = next((when(t) for t, v in zip(td_t, td, strict=True) if v), None)
     if not lc_t:  # no controller state recorded: the trigger is the touchdown signal
         lc_t, lc = td_t, td
