@@ -14,7 +14,7 @@ All arrays have shape (B, 2): batch, foot.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -23,9 +23,9 @@ from numpy.typing import NDArray
 from .params import GroundParams
 
 
-@dataclass
-class ContactState:
-    """Per-foot contact memory, shape (B, 2) each."""
+class ContactState(NamedTuple):
+    """Per-foot contact memory, shape (B, 2) each; a named tuple so that compiled code takes
+    it as one argument (its arrays change in place, never the fields)."""
 
     anchor: NDArray  # m, tangential coordinate of the stick anchor x0
     anchored: NDArray  # bool, foot in contact at the previous step

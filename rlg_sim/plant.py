@@ -40,7 +40,6 @@ Numerics
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -63,28 +62,7 @@ JOINT_NAMES = tuple(f"{leg}_{joint}" for leg in LEGS for joint in JOINTS)
 MIRROR = np.array([1.0, -1.0])
 
 
-# -- what physics_step works on, as named structures numba compiles (typed tuples) ----------
-class StateArrays(NamedTuple):
-    """The evolving arrays physics_step updates in place (PlantState and its ContactState)."""
-
-    q: NDArray
-    qd: NDArray
-    pos: NDArray
-    vel: NDArray
-    acc: NDArray
-    roll: NDArray
-    roll_rate: NDArray
-    tau: NDArray
-    normal: NDArray
-    friction: NDArray
-    foot: NDArray
-    anchor: NDArray
-    anchored: NDArray
-    ever: NDArray
-    first_anchor: NDArray
-    slip_path: NDArray
-
-
+# -- what physics_step works on besides the state: named structures numba compiles ----------
 class ModelConstants(NamedTuple):
     """Links [m], masses [kg], gravity [m/s^2], base mass [kg] and inertia [kg m^2], the mass
     matrix constants (M11 = Ma + 2 Mc cos q2, M12 = Md + Mc cos q2, M22 = Me) [kg m^2], servo
@@ -152,9 +130,9 @@ class WindArrays(NamedTuple):
     gust_duration: NDArray
 
 
-@dataclass
-class PlantState:
-    """Everything that evolves, with a leading batch axis B.
+class PlantState(NamedTuple):
+    """Everything that evolves, with a leading batch axis B; a named tuple, so that compiled
+    code (physics_step) takes it as one argument; its arrays change in place, never the fields.
 
     q, qd: joint angles [rad] and rates [rad/s], (B, 2, 2) as (batch, leg, joint).
     pos, vel, acc: base CoM position [m], velocity [m/s], last acceleration [m/s^2],
@@ -281,15 +259,8 @@ class Plant:
         integral torque of the joint controllers [N m], (B, 2, 2); thrust: vertical rotor
         force on the base [N], (B,).
         """
-        s = self.state
-        c = s.contact
-        physics_step(
-            h, q_ref, qd_ref, tau_i, thrust,
-            StateArrays(s.q, s.qd, s.pos, s.vel, s.acc, s.roll, s.roll_rate, s.tau, s.normal,
-                        s.friction, s.foot, c.anchor, c.anchored, c.ever, c.first_anchor,
-                        c.slip_path),
-            self.model, self._ground, self._terrain, self._wind, self.time,
-        )
+        physics_step(h, q_ref, qd_ref, tau_i, thrust, self.state, self.model, self._ground,
+                     self._terrain, self._wind, self.time)
         self.time += h
 
     # -- derived quantities -------------------------------------------------------------
@@ -336,7 +307,7 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
                  t):  # pragma: no cover - compiled
     """One physics step of Plant.step; updates the arrays of `state` in place.
 
-    state: StateArrays; model: ModelConstants; ground: GroundModel; terrain: TerrainArrays;
+    state: PlantState; model: ModelConstants; ground: GroundModel; terrain: TerrainArrays;
     wind: WindArrays; t: time [s] at the step's start (the deck and the gust use it).
     """
     s, tr = state, terrain
@@ -358,7 +329,8 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
         w = (foot_pos - 1j * line) * tr.to_ground
         vw = foot_vel * tr.to_ground
         to_world_local = tr.to_world
-    fn, ff, _ = contact_kernel(w, vw, s.anchor, s.anchored, s.ever, s.first_anchor, s.slip_path,
+    c = s.contact
+    fn, ff, _ = contact_kernel(w, vw, c.anchor, c.anchored, c.ever, c.first_anchor, c.slip_path,
                                ground.k, ground.b, ground.mu_s, ground.mu_d, ground.k_t,
                                ground.b_t)
     force = (ff + 1j * fn) * to_world_local  # (B, 2)
