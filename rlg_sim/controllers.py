@@ -12,6 +12,9 @@ from numpy.typing import NDArray
 from .leg import clamp_kernel, ik_kernel
 from .params import JointPidParams, LegParams, LevelParams, ScenarioParams
 
+#: Foot targets stay this far inside the leg's reach [m] (joint_targets' default margin).
+REACH_MARGIN_M = 0.005
+
 
 class JointPid:
     """Integral part and reference of the joint PIDs (Table 2: Kp 75, Ki 40, Kd 4.5).
@@ -136,7 +139,7 @@ class LevelController:
 
     @staticmethod
     def joint_targets(y_inc: NDArray, foot_x: float, foot_y: float, leg: LegParams,
-                      margin: float = 0.005) -> tuple[NDArray, NDArray]:
+                      margin: float = REACH_MARGIN_M) -> tuple[NDArray, NDArray]:
         """Joint references [rad], (B, 2, 2), for the foot targets of y_inc [m], (B,).
 
         Targets outside the leg's reach (less `margin` [m]) are pulled inside first;

@@ -85,7 +85,12 @@ def run_landing(
     plant = stepper.plant
     every = max(n_steps // 100, 1)
     started = time.perf_counter()
-    for k in range(n_steps):
+    if roll_sensor is None and not record:  # the sweep's case: compiled, no Python per period
+        for k in range(0, n_steps, every):
+            stepper.run(min(every, n_steps - k))
+            if progress is not None:
+                progress(stepper.k, n_steps)
+    for k in range(stepper.k, n_steps):
         roll = None if roll_sensor is None else roll_sensor(stepper.t, plant)
         stepper.advance(stepper.control(roll, getattr(roll_sensor, "roll_rate", None)))
         if progress is not None and (k + 1) % every == 0:

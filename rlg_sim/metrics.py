@@ -43,8 +43,13 @@ def leg_vertical_length(q: NDArray, leg: LegParams) -> NDArray:
 
     q: joint angles [rad], (..., 2, 2) (leg, hip/knee); returns (..., 2).
     """
-    q = np.asarray(q, dtype=float)
-    return leg.L1 * np.sin(q[..., 0]) + leg.L2 * np.sin(q[..., 0] + q[..., 1])
+    return vertical_length(np.asarray(q, dtype=float), leg.L1, leg.L2)
+
+
+@njit(cache=True)
+def vertical_length(q, L1, L2):  # pragma: no cover - compiled
+    """leg_vertical_length on links L1, L2 [m] (the compiled loop calls it too)."""
+    return L1 * np.sin(q[..., 0]) + L2 * np.sin(q[..., 0] + q[..., 1])
 
 
 def settle_from_last(last_outside_t: NDArray | float, end_t: NDArray | float,

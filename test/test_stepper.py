@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import run_landing
+from rlg_sim.landing import OUTCOMES, run_landing
 from rlg_sim.metrics import (
     settle_from_last,
     settle_time,
@@ -119,3 +119,33 @@ def test_time_where_counts_the_interval_ending_at_each_sample():
     t = np.array([0.01, 0.02, 0.03, 0.05])
     assert time_where(t, np.array([True, False, False, True])) == pytest.approx(0.03)
     assert time_where(t[:1], np.array([True])) == 0.0
+
+
+def test_the_compiled_loop_is_control_then_advance_bit_for_bit():
+    """stepper.run(n) (one compiled call, what the sweep and --true-roll landings run) gives
+    the very metrics of n Python periods of control() + advance(), over a batch that mixes
+    laws, terrains (slope, rough, deck, step), descent rates that saturate the torque and
+    wind, and in chunks as run_landing calls it."""
+    from rlg_sim.sweep import SweepSpec, build_batch, expand_grid
+
+    params = PARAMS.with_overrides({"wind.gust_force_n": 3.0})
+    grid, _ = expand_grid(params, SweepSpec(slopes_deg=[4.0, 20.0], descent_rates=[0.5, 1.6],
+                                            terrains=["slope", "rough", "deck", "step"],
+                                            laws=["pi", "pi_rate_load"]))
+    terrain, conditions = build_batch(params, grid)
+    n = int(round(2.5 / params.control_dt))
+    python = LandingStepper(params, batch=len(grid), terrain=terrain, conditions=conditions)
+    for _ in range(n):
+        python.advance(python.control())
+    terrain, conditions = build_batch(params, grid)
+    compiled = LandingStepper(params, batch=len(grid), terrain=terrain, conditions=conditions)
+    for chunk in (1, 999, n - 1000):
+        compiled.run(chunk)
+    assert compiled.k == python.k == n
+    a, b = compiled.finish(), python.finish()
+    _same(a, b)
+    # the batch covers what it claims: saturated, levelled and engaged entries
+    assert (a["torque_saturated_s"] > 0).any()
+    assert (a["outcome"] == OUTCOMES.index("levelled")).any()
+    np.testing.assert_array_equal(compiled.plant.state.q, python.plant.state.q)
+    assert compiled.plant.time == python.plant.time

@@ -1,0 +1,164 @@
+"""The closed loop on the true roll as one compiled function: no Python per control period.
+
+`run_periods` is LandingStepper.control followed by LandingStepper.advance, n times, on the
+same arrays and through the same compiled kernels (detector, level law, inverse kinematics,
+joint servos, thrust, physics step, streaming metrics), so a landing or a whole batch runs
+without returning to the interpreter. It covers what the sweep and `rlg sim --true-roll` run:
+the plant's own roll and rate as the controller's input, metrics only (no series). The
+structures below name the arrays each part keeps; every array is shared with its Python
+object and updated in place.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from numba import njit
+from numpy.typing import NDArray
+
+from .controllers import _joint_targets, _level_update_law, _low_pass, _pid_update, _thrust
+from .metrics import LEVEL_TOLERANCE_RAD, _track, _track_limits, vertical_length
+from .plant import physics_step
+from .touchdown import _detect
+
+
+class ServoLoop(NamedTuple):
+    """JointPid's state and gains: integral torque [N m], reference rate [rad/s] and the
+    previous reference [rad], (B, 2, 2); Ki, torque limit, D on the error, its filter [s]."""
+
+    tau_i: NDArray
+    qd_ref: NDArray
+    q_ref_prev: NDArray
+    ki: float
+    tmax: float
+    on_error: bool
+    filter_s: float
+
+
+class DetectorLoop(NamedTuple):
+    """TouchdownDetector's state (B, 2) per leg and its thresholds [N m], debounce [s] and
+    baseline step alpha; touchdown (B,), first_leg (B,)."""
+
+    baseline: NDArray
+    signal: NDArray
+    above_s: NDArray
+    below_s: NDArray
+    contact: NDArray
+    touchdown: NDArray
+    first_leg: NDArray
+    threshold: float
+    release: float
+    debounce_s: float
+    alpha: float
+
+
+class LevelLoop(NamedTuple):
+    """LevelController's state (B,) and gains (B,), the clamp [m], the descent posture [m],
+    the links [m] and reach bounds [m] of the inverse kinematics; q_ref (B, 2, 2) [rad] and
+    reach_clamped (B, 2) its output."""
+
+    integral: NDArray
+    active: NDArray
+    y_inc: NDArray
+    error: NDArray
+    clamped: NDArray
+    load: NDArray
+    kp: NDArray
+    ki: NDArray
+    rate_gain: NDArray
+    load_gain: NDArray
+    load_filter_s: NDArray
+    uses_load: bool
+    limit: float
+    foot_x: float
+    foot_y: float
+    L1: float
+    L2: float
+    reach_lo: float
+    reach_hi: float
+    q_ref: NDArray
+    reach_clamped: NDArray
+
+
+class ThrustLoop(NamedTuple):
+    """ThrustController's first-contact times [s] (B,), gain [N s/m], descent rates [m/s]
+    (B,), weight [N] and release time [s]."""
+
+    contact_time: NDArray
+    gain: float
+    descent_rate: NDArray
+    mg: float
+    release_s: float
+
+
+class MetricsLoop(NamedTuple):
+    """LandingMetrics' running values (B, ...) and the tip-over limit [rad]."""
+
+    touchdown_t: NDArray
+    first_leg: NDArray
+    lc_trigger_t: NDArray
+    last_unlevel_t: NDArray
+    max_abs_roll: NDArray
+    peak_torque: NDArray
+    length_at_touchdown: NDArray
+    tipped: NDArray
+    torque_sat_s: NDArray
+    reach_sat_s: NDArray
+    tip_limit: float
+
+
+@njit(cache=True)
+def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, wind,
+                servo, det, level, thrust_loop, m):  # pragma: no cover - compiled
+    """Control periods k0 .. k0 + n - 1 on the true roll; returns the plant's time [s].
+
+    The same steps, in the same order, as LandingStepper.control() then .advance(): see
+    there. state: PlantState; model, ground, terrain, wind: the Plant's structures.
+    """
+    b = state.q.shape[0]
+    s, lv, c = state, level, state.contact
+    for k in range(k0, k0 + n):
+        t = k * dt
+        # -- control: detector, switch-on at detected touchdown, level law, joint targets
+        if _detect(s.tau, dt, det.baseline, det.signal, det.above_s, det.below_s,
+                   det.contact, det.threshold, det.release, det.debounce_s, det.alpha):
+            for i in range(b):
+                if (det.contact[i, 0] or det.contact[i, 1]) and not det.touchdown[i]:
+                    a0 = det.signal[i, 0] * det.contact[i, 0]
+                    a1 = det.signal[i, 1] * det.contact[i, 1]
+                    det.first_leg[i] = 1 if a1 > a0 else 0  # argmax: the first on a tie
+                    det.touchdown[i] = True
+        for i in range(b):
+            if det.touchdown[i] and not lv.active[i]:
+                m.lc_trigger_t[i] = t
+                lv.integral[i] = 0.0
+                lv.active[i] = True
+        if lv.uses_load:
+            _low_pass(lv.load, s.tau[:, 1, 0] - s.tau[:, 0, 0], lv.load_filter_s, dt)
+        _level_update_law(s.roll, s.roll_rate, lv.load, lv.active, lv.integral, lv.y_inc,
+                          lv.error, lv.clamped, lv.kp, lv.ki, lv.rate_gain, lv.load_gain,
+                          lv.limit, dt)
+        if lv.active.any():
+            _joint_targets(lv.y_inc, lv.foot_x, lv.foot_y, lv.L1, lv.L2, lv.reach_lo,
+                           lv.reach_hi, lv.q_ref, lv.reach_clamped)
+        # -- advance: servos, thrust, physics substeps, metrics at the period's end
+        _pid_update(servo.tau_i, servo.qd_ref, servo.q_ref_prev, lv.q_ref, s.q, s.tau,
+                    servo.ki, servo.tmax, dt, servo.on_error, servo.filter_s)
+        touched = c.ever[:, 0] | c.ever[:, 1]
+        thrust = _thrust(t, s.vel.imag, touched, thrust_loop.contact_time, thrust_loop.gain,
+                         thrust_loop.descent_rate, thrust_loop.mg, thrust_loop.release_s)
+        for _ in range(n_sub):
+            physics_step(h, lv.q_ref, servo.qd_ref, servo.tau_i, thrust, s, model, ground,
+                         terrain, wind, t_plant)
+            t_plant += h
+        t_end = t + dt
+        if _track(t_end, s.roll, s.tau, c.ever, s.normal, m.touchdown_t, m.first_leg,
+                  m.last_unlevel_t, m.max_abs_roll, m.peak_torque, m.tipped,
+                  LEVEL_TOLERANCE_RAD, m.tip_limit):
+            length = vertical_length(s.q, model.L1, model.L2)
+            for i in range(b):
+                if m.touchdown_t[i] == t_end:
+                    m.length_at_touchdown[i] = length[i]
+        _track_limits(s.tau, servo.tmax, lv.clamped, lv.reach_clamped, lv.active,
+                      m.torque_sat_s, m.reach_sat_s, dt)
+    return t_plant
