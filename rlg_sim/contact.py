@@ -14,6 +14,7 @@ All arrays have shape (B, 2): batch, foot.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -57,34 +58,57 @@ def contact_forces(
     imag = normal y_n), shape (B, 2). Returns (F_N, F_F, sliding): F_N >= 0 along the ground
     normal [N], F_F along the ground tangent [N], sliding a bool array.
     """
+    mu_s, mu_d = (np.full((w.shape[0], 1), mu) for mu in (ground.mu_s, ground.mu_d))
     return contact_kernel(
         w, vw, state.anchor, state.anchored, state.ever, state.first_anchor, state.slip_path,
-        ground.k, ground.b, ground.mu_s, ground.mu_d, ground.k_t, ground.b_t,
+        ground.k, ground.b, mu_s, mu_d, ground.k_t, ground.b_t,
     )
 
 
 @njit(cache=True)
 def contact_kernel(w, vw, anchor, anchored, ever, first_anchor, slip_path,
                    k, b, mu_s, mu_d, k_t, b_t):  # pragma: no cover - compiled
-    """contact_forces on plain arrays (compiled; the plant's step calls it directly)."""
-    xt, yn = w.real, w.imag
-    vt, vn = vw.real, vw.imag
-    touching = yn <= 0.0
-    normal = np.maximum(-k * yn - b * vn, 0.0) * touching
-    # New contacts anchor where they landed; feet in the air forget their anchor.
-    landed = touching & ~anchored
-    anchor[:] = np.where(landed, xt, anchor)
-    first_anchor[:] = np.where(landed & ~ever, xt, first_anchor)
-    anchored[:] = touching
-    ever[:] = ever | touching
-    stick = -k_t * (xt - anchor) - b_t * vt
-    sliding = (np.abs(stick) > mu_s * normal) & touching
-    friction = np.where(sliding, np.copysign(mu_d * normal, stick), stick * touching)
-    if sliding.any():
-        moved = np.where(sliding, xt + friction / k_t, anchor)
-        slip_path += np.abs(moved - anchor)
-        anchor[:] = moved
+    """contact_forces on plain arrays (B, 2); mu_s, mu_d (B, 1): contact_point per foot."""
+    normal = np.zeros(w.shape)
+    friction = np.zeros(w.shape)
+    sliding = np.zeros(w.shape, dtype=np.bool_)
+    ms, md = mu_s, mu_d
+    for i in range(w.shape[0]):
+        for j in range(w.shape[1]):
+            (normal[i, j], friction[i, j], sliding[i, j], anchor[i, j], anchored[i, j],
+             ever[i, j], first_anchor[i, j], slip_path[i, j]) = contact_point(
+                w[i, j].real, w[i, j].imag, vw[i, j].real, vw[i, j].imag, anchor[i, j],
+                anchored[i, j], ever[i, j], first_anchor[i, j], slip_path[i, j], k, b,
+                ms[i, 0], md[i, 0], k_t, b_t)
     return normal, friction, sliding
+
+
+@njit(cache=True)
+def contact_point(xt, yn, vt, vn, anchor, anchored, ever, first_anchor, slip_path,
+                  k, b, mu_s, mu_d, k_t, b_t):  # pragma: no cover - compiled
+    """The contact law at one foot: position (xt tangential, yn normal) [m] and velocity
+    [m/s] in ground coordinates, its memory (anchor, anchored, ever, first_anchor [m],
+    slip_path [m]), the ground's k, b, mu_s, mu_d, k_t, b_t. Returns (normal [N] >= 0,
+    friction [N], sliding, and the memory after the step)."""
+    touching = yn <= 0.0
+    normal = max(-k * yn - b * vn, 0.0) if touching else 0.0
+    # A new contact anchors where it landed; a foot in the air forgets its anchor.
+    if touching and not anchored:
+        anchor = xt
+        if not ever:
+            first_anchor = xt
+    anchored = touching
+    ever = ever or touching
+    stick = -k_t * (xt - anchor) - b_t * vt
+    sliding = touching and abs(stick) > mu_s * normal
+    if sliding:
+        friction = math.copysign(mu_d * normal, stick)
+        moved = xt + friction / k_t
+        slip_path += abs(moved - anchor)
+        anchor = moved
+    else:
+        friction = stick if touching else 0.0
+    return normal, friction, sliding, anchor, anchored, ever, first_anchor, slip_path
 
 
 def ground_force_world(normal: NDArray, friction: NDArray, to_world: NDArray) -> NDArray:

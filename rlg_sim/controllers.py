@@ -5,11 +5,13 @@ Plain numpy with a leading batch axis B; each `update` takes SI values and dt [s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from .leg import clamp_kernel, ik_kernel
+from .leg import clamp_point, ik_point
 from .params import JointPidParams, LegParams, LevelParams, ScenarioParams
 
 #: Foot targets stay this far inside the leg's reach [m] (joint_targets' default margin).
@@ -182,13 +184,19 @@ class ThrustController:
 @njit(cache=True)
 def _pid_update(tau_i, qd_ref, q_ref_prev, q_ref, q, tau_applied, ki, tmax, dt,
                 on_error, filter_s):  # pragma: no cover - compiled
-    step = ki * (q_ref - q) * dt
-    winding = (np.abs(tau_applied) >= tmax) & (np.sign(step) == np.sign(tau_applied))
-    tau_i += np.where(winding, 0.0, step)
-    if on_error:
-        raw = (q_ref - q_ref_prev) / dt
-        qd_ref += (raw - qd_ref) * (dt / (filter_s + dt))
-    q_ref_prev[:] = q_ref
+    alpha = dt / (filter_s + dt)
+    for i in range(tau_i.shape[0]):
+        for leg in range(2):
+            for j in range(2):
+                step = ki * (q_ref[i, leg, j] - q[i, leg, j]) * dt
+                tau = tau_applied[i, leg, j]
+                # Anti-windup: no further integration toward a limit the torque is at.
+                if not (abs(tau) >= tmax and np.sign(step) == np.sign(tau)):
+                    tau_i[i, leg, j] += step
+                if on_error:
+                    raw = (q_ref[i, leg, j] - q_ref_prev[i, leg, j]) / dt
+                    qd_ref[i, leg, j] += (raw - qd_ref[i, leg, j]) * alpha
+                q_ref_prev[i, leg, j] = q_ref[i, leg, j]
 
 
 @njit(cache=True)
@@ -196,39 +204,46 @@ def _level_update_law(roll, rate, load, active, integral, y_inc, error, clamped,
                       kp, ki, kr, kl, limit, dt):  # pragma: no cover
     """The level law in place, per entry: PI on the roll plus the rate and load terms (zero
     gains for the plain PI); the integral holds while the output is clamped (anti-windup)."""
-    e = np.where(active, roll, 0.0)
-    trial = integral + e * dt
-    raw = kp * e + ki * trial + kr * np.where(active, rate, 0.0) + kl * np.where(active, load, 0.0)
-    clamped[:] = np.abs(raw) > limit
-    # Anti-windup: keep the integral where it was while the output is saturated.
-    integral[:] = np.where(clamped, integral, trial)
-    y_inc[:] = np.minimum(np.maximum(raw, -limit), limit) * active
-    error[:] = e
+    for i in range(roll.shape[0]):
+        on = active[i]
+        e = roll[i] if on else 0.0
+        trial = integral[i] + e * dt
+        raw = (kp[i] * e + ki[i] * trial + kr[i] * (rate[i] if on else 0.0)
+               + kl[i] * (load[i] if on else 0.0))
+        clamped[i] = abs(raw) > limit
+        # Anti-windup: keep the integral where it was while the output is saturated.
+        if not clamped[i]:
+            integral[i] = trial
+        y_inc[i] = min(max(raw, -limit), limit) * (1.0 if on else 0.0)
+        error[i] = e
 
 
 @njit(cache=True)
 def _low_pass(state, value, tau, dt):  # pragma: no cover
-    """First-order low-pass in place: state += (value - state) dt / (tau + dt)."""
-    state += (value - state) * (dt / (tau + dt))
+    """First-order low-pass in place, per entry: state += (value - state) dt / (tau + dt)."""
+    for i in range(state.shape[0]):
+        state[i] += (value[i] - state[i]) * (dt / (tau[i] + dt))
 
 
 @njit(cache=True)
 def _joint_targets(y_inc, foot_x, foot_y, L1, L2, lo, hi, q_ref, clamped):  # pragma: no cover
-    for leg, sign in ((0, 1.0), (1, -1.0)):
-        tx, ty, c = clamp_kernel(np.full(y_inc.shape, foot_x), foot_y + sign * y_inc, lo, hi)
-        t1, t2 = ik_kernel(tx, ty, L1, L2)
-        q_ref[:, leg, 0] = t1
-        q_ref[:, leg, 1] = t2
-        clamped[:, leg] = c
+    for i in range(y_inc.shape[0]):
+        for leg, sign in ((0, 1.0), (1, -1.0)):
+            tx, ty, clamped[i, leg] = clamp_point(foot_x, foot_y + sign * y_inc[i], lo, hi)
+            q_ref[i, leg, 0], q_ref[i, leg, 1] = ik_point(tx, ty, L1, L2)
 
 
 @njit(cache=True)
 def _thrust(t, vy, touched, contact_time, gain, descent_rate, mg, ramp):  # pragma: no cover
-    contact_time[:] = np.where(touched & np.isinf(contact_time), t, contact_time)
-    command = np.maximum(gain * (-descent_rate - vy) + mg, 0.0)
-    since = t - contact_time
-    if ramp > 0:
-        factor = np.minimum(np.maximum(1.0 - since / ramp, 0.0), 1.0)
-    else:
-        factor = (since < 0) * 1.0
-    return command * factor
+    out = np.empty(vy.shape[0])
+    for i in range(vy.shape[0]):
+        if touched[i] and math.isinf(contact_time[i]):
+            contact_time[i] = t
+        command = max(gain * (-descent_rate[i] - vy[i]) + mg, 0.0)
+        since = t - contact_time[i]
+        if ramp > 0:
+            factor = min(max(1.0 - since / ramp, 0.0), 1.0)
+        else:
+            factor = 1.0 if since < 0 else 0.0
+        out[i] = command * factor
+    return out

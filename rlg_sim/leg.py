@@ -22,6 +22,7 @@ Every function accepts arrays with any leading (batch) shape: q has shape (..., 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -90,14 +91,25 @@ def inverse_kinematics(x: ArrayLike, y: ArrayLike, leg: LegParams) -> tuple[NDAr
 
 @njit(cache=True)
 def ik_kernel(x, y, L1, L2):  # pragma: no cover - compiled
-    """inverse_kinematics without the reach check (targets already inside the reach)."""
+    """inverse_kinematics without the reach check (targets already inside the reach), on
+    1-D arrays: ik_point per target."""
+    theta1 = np.empty(x.shape)
+    theta2 = np.empty(x.shape)
+    for i in range(x.shape[0]):
+        theta1[i], theta2[i] = ik_point(x[i], y[i], L1, L2)
+    return theta1, theta2
+
+
+@njit(cache=True)
+def ik_point(x, y, L1, L2):  # pragma: no cover - compiled
+    """(theta1, theta2) [rad] of one foot target (x, y) [m] inside the reach (eq. 9-10 as
+    written out in inverse_kinematics); a target at the hip gives theta1 = atan2(-y, x)."""
     r2 = x * x + y * y
-    r = np.sqrt(r2)
-    cos_knee = np.minimum(np.maximum((L1 * L1 + L2 * L2 - r2) / (2 * L1 * L2), -1.0), 1.0)
-    theta2 = np.arccos(cos_knee) - np.pi
-    safe_r = np.where(r > 0, r, 1.0)
-    cos_hip = np.where(r > 0, (L1 * L1 + r2 - L2 * L2) / (2 * L1 * safe_r), 1.0)
-    theta1 = np.arctan2(-y, x) + np.arccos(np.minimum(np.maximum(cos_hip, -1.0), 1.0))
+    r = math.sqrt(r2)
+    cos_knee = min(max((L1 * L1 + L2 * L2 - r2) / (2 * L1 * L2), -1.0), 1.0)
+    theta2 = math.acos(cos_knee) - math.pi
+    cos_hip = (L1 * L1 + r2 - L2 * L2) / (2 * L1 * r) if r > 0 else 1.0
+    theta1 = math.atan2(-y, x) + math.acos(min(max(cos_hip, -1.0), 1.0))
     return theta1, theta2
 
 
@@ -117,12 +129,25 @@ def clamp_to_reach(
 
 @njit(cache=True)
 def clamp_kernel(x, y, lo, hi):  # pragma: no cover - compiled
-    """clamp_to_reach on arrays, with the annulus [lo, hi] already shrunk."""
-    r = np.sqrt(x * x + y * y)
-    rc = np.minimum(np.maximum(r, lo), hi)
-    clamped = rc != r
-    scale = np.where(r > 0, rc / np.where(r > 0, r, 1.0), 1.0)
-    return x * scale, np.where(r > 0, y * scale, -rc), clamped
+    """clamp_to_reach on 1-D arrays, with the annulus [lo, hi] already shrunk."""
+    cx = np.empty(x.shape)
+    cy = np.empty(x.shape)
+    clamped = np.empty(x.shape, dtype=np.bool_)
+    for i in range(x.shape[0]):
+        cx[i], cy[i], clamped[i] = clamp_point(x[i], y[i], lo, hi)
+    return cx, cy, clamped
+
+
+@njit(cache=True)
+def clamp_point(x, y, lo, hi):  # pragma: no cover - compiled
+    """One foot target [m] pulled into the annulus [lo, hi] [m] along the hip-to-foot line
+    (a target at the hip goes straight down to lo); returns (x, y, clamped)."""
+    r = math.sqrt(x * x + y * y)
+    rc = min(max(r, lo), hi)
+    if r > 0:
+        scale = rc / r
+        return x * scale, y * scale, rc != r
+    return x, -rc, rc != r
 
 
 def jacobian(q: ArrayLike, leg: LegParams) -> NDArray:

@@ -363,18 +363,26 @@ class LandingMetrics:
 def _track(t_end, roll, tau, ever, normal, touchdown_t, first_leg, last_unlevel_t,
            max_abs_roll, peak_torque, tipped, tol, tip_limit):  # pragma: no cover
     """Update the streaming metrics in place; True when some entry first touched now."""
-    abs_roll = np.abs(roll)
-    max_abs_roll[:] = np.maximum(max_abs_roll, abs_roll)
-    peak_torque[:] = np.maximum(peak_torque, np.abs(tau))
-    last_unlevel_t[:] = np.where(abs_roll > tol, t_end, last_unlevel_t)
-    tipped[:] = tipped | (abs_roll > tip_limit)
-    first = np.isinf(touchdown_t) & (ever[:, 0] | ever[:, 1])
-    touchdown_t[:] = np.where(first, t_end, touchdown_t)
-    # Both feet may touch in the same period: the one pressing harder is first.
-    leg = np.where(ever[:, 0] & ever[:, 1], (normal[:, 1] > normal[:, 0]) * 1,
-                   np.where(ever[:, 0], 0, 1))
-    first_leg[:] = np.where(first, leg, first_leg)
-    return first.any()
+    touched_now = False
+    for i in range(roll.shape[0]):
+        abs_roll = abs(roll[i])
+        max_abs_roll[i] = max(max_abs_roll[i], abs_roll)
+        for leg in range(2):
+            for j in range(2):
+                peak_torque[i, leg, j] = max(peak_torque[i, leg, j], abs(tau[i, leg, j]))
+        if abs_roll > tol:
+            last_unlevel_t[i] = t_end
+        if abs_roll > tip_limit:
+            tipped[i] = True
+        if math.isinf(touchdown_t[i]) and (ever[i, 0] or ever[i, 1]):
+            touched_now = True
+            touchdown_t[i] = t_end
+            # Both feet may touch in the same period: the one pressing harder is first.
+            if ever[i, 0] and ever[i, 1]:
+                first_leg[i] = 1 if normal[i, 1] > normal[i, 0] else 0
+            else:
+                first_leg[i] = 0 if ever[i, 0] else 1
+    return touched_now
 
 
 @njit(cache=True)
@@ -382,9 +390,10 @@ def _track_limits(tau, tmax, level_clamped, reach_clamped, active, torque_sat_s,
                   dt):  # pragma: no cover
     """Accumulate the time [s] some joint sits at the motor limit and, while the level
     controller is on, the time its output is pinned or a foot target is outside the reach."""
-    at_limit = np.abs(tau) >= tmax * (1.0 - 1e-9)
+    limit = tmax * (1.0 - 1e-9)
     for i in range(tau.shape[0]):
-        if at_limit[i].any():
+        if (abs(tau[i, 0, 0]) >= limit or abs(tau[i, 0, 1]) >= limit
+                or abs(tau[i, 1, 0]) >= limit or abs(tau[i, 1, 1]) >= limit):
             torque_sat_s[i] += dt
         if active[i] and (level_clamped[i] or reach_clamped[i, 0] or reach_clamped[i, 1]):
             reach_sat_s[i] += dt

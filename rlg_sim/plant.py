@@ -47,10 +47,10 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .conditions import Conditions
-from .contact import ContactState, contact_kernel
+from .contact import ContactState, contact_point
 from .leg import inverse_kinematics
 from .params import Params
-from .terrain import Terrain, ground_frame, terrain_from_params
+from .terrain import Terrain, ground_point, terrain_from_params
 
 #: Leg index order used by every (B, 2, ...) array.
 LEGS = ("left", "right")
@@ -282,24 +282,43 @@ class Plant:
         return force, rate
 
 
-# -- compiled kernels (numba): the same vectorised array code, without numpy's per-call cost --
+# -- compiled kernels (numba): scalar code per entry and foot, no temporary arrays -----------
 @njit(cache=True)
 def foot_kinematics(q, qd, pos, vel, roll, roll_rate, hip, L1, L2):  # pragma: no cover
-    """See Plant.kinematics."""
-    e = np.exp(-1j * q)  # (B, 2, 2): e^{-i theta1}, e^{-i theta2}
-    e1 = e[..., 0]
-    k2 = L2 * (e1 * e[..., 1])
+    """See Plant.kinematics (foot_point for every entry and leg)."""
+    shape = (q.shape[0], 2)
+    foot_pos = np.empty(shape, dtype=np.complex128)
+    foot_vel = np.empty(shape, dtype=np.complex128)
+    r = np.empty(shape, dtype=np.complex128)
+    f = np.empty(shape, dtype=np.complex128)
+    k2 = np.empty(shape, dtype=np.complex128)
+    for i in range(q.shape[0]):
+        rot = complex(math.cos(roll[i]), -math.sin(roll[i]))
+        for leg in range(2):
+            foot_pos[i, leg], foot_vel[i, leg], r[i, leg], f[i, leg], k2[i, leg] = foot_point(
+                q[i, leg, 0], q[i, leg, 1], qd[i, leg, 0], qd[i, leg, 1], pos[i], vel[i], rot,
+                roll_rate[i], hip[leg], MIRROR[leg], L1, L2)
+    return foot_pos, foot_vel, r, f, k2
+
+
+@njit(cache=True)
+def foot_point(q1, q2, w1, w2, pos, vel, rot, roll_rate, hip, mirror, L1, L2):  # pragma: no cover
+    """One foot: joint angles [rad] and rates [rad/s], the base's position and velocity
+    (complex, world), rot = e^{-i roll}, roll rate, the hip's base-frame position and the
+    leg's mirror sign. Returns (world position, world velocity, CoM-to-foot vector r (world),
+    hip-to-foot f and knee-to-foot k2 in the hip frame), eq. 7-8 as
+    f = L1 e^{-i t1} + L2 e^{-i t12}."""
+    e1 = complex(math.cos(q1), -math.sin(q1))
+    e2 = complex(math.cos(q2), -math.sin(q2))
+    k2 = L2 * (e1 * e2)
     f = L1 * e1 + k2
     # d f / dt = -i (f qd1 + k2 qd2): the Jacobian times qd, as one complex number.
-    df = -1j * (f * qd[..., 0] + k2 * qd[..., 1])
+    df = -1j * (f * w1 + k2 * w2)
     # Mirror into the base frame, then rotate into the world (roll is clockwise).
-    b = hip + (MIRROR * f.real + 1j * f.imag)
-    db = MIRROR * df.real + 1j * df.imag
-    rot = np.exp(-1j * roll).reshape(-1, 1)
+    b = hip + complex(mirror * f.real, f.imag)
+    db = complex(mirror * df.real, df.imag)
     r = b * rot
-    foot_pos = pos.reshape(-1, 1) + r
-    foot_vel = vel.reshape(-1, 1) - 1j * roll_rate.reshape(-1, 1) * r + db * rot
-    return foot_pos, foot_vel, r, f, k2
+    return pos + r, vel - 1j * roll_rate * r + db * rot, r, f, k2
 
 
 @njit(cache=True)
@@ -309,90 +328,94 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
 
     state: PlantState; model: ModelConstants; ground: GroundModel; terrain: TerrainArrays;
     wind: WindArrays; t: time [s] at the step's start (the deck and the gust use it).
+    Entry by entry, foot by foot, in scalars: the same equations as the module docstring's.
     """
-    s, tr = state, terrain
-    q, qd, pos, vel, acc, roll, roll_rate = s.q, s.qd, s.pos, s.vel, s.acc, s.roll, s.roll_rate
-    L1, L2, m1, m2, g = model.L1, model.L2, model.m1, model.m2, model.g
-    mass, inertia, Mc, Me = model.mass, model.inertia, model.Mc, model.Me
-    kp, kd = model.kp, model.kd
-    foot_pos, foot_vel, r, f, k2 = foot_kinematics(q, qd, pos, vel, roll, roll_rate, model.hip,
-                                                   L1, L2)
-
-    # Ground contact (eq. 15-24): ground coordinates, forces, back to the world.
-    line = tr.z0 + tr.step_height * (foot_pos.real > tr.step_x)
-    if tr.has_rough or tr.has_deck:
-        w, vw, to_world_local = ground_frame(
-            foot_pos, foot_vel, t, line, tr.to_ground, tr.to_world, tr.has_rough, tr.rough_amp,
-            tr.rough_k, tr.rough_phase, tr.has_deck, tr.deck_roll_amp, tr.deck_roll_omega,
-            tr.deck_heave_amp, tr.deck_heave_omega, tr.deck_depth)
-    else:
-        w = (foot_pos - 1j * line) * tr.to_ground
-        vw = foot_vel * tr.to_ground
-        to_world_local = tr.to_world
-    c = s.contact
-    fn, ff, _ = contact_kernel(w, vw, c.anchor, c.anchored, c.ever, c.first_anchor, c.slip_path,
-                               ground.k, ground.b, ground.mu_s, ground.mu_d, ground.k_t,
-                               ground.b_t)
-    force = (ff + 1j * fn) * to_world_local  # (B, 2)
-
-    # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
-    a_base = (force.sum(axis=1) + 1j * (thrust - mass * g)) / mass
-    moment_ccw = (r.conj() * force).imag.sum(axis=1)  # r_x F_y - r_y F_x
-    roll_acc = -moment_ccw / inertia
-    if wind.on:
-        # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
-        since = t - wind.gust_start
-        inside = (since >= 0.0) & (since <= wind.gust_duration)
-        shape = np.where(inside, 0.5 * (1.0 - np.cos(2.0 * np.pi * since / wind.gust_duration)),
-                         0.0)
-        a_base = a_base + (wind.force + wind.gust_force * shape) / mass
-        roll_acc = roll_acc + (wind.moment + wind.gust_moment * shape) / inertia
-
-    # Legs: foot force and apparent gravity, rotated then mirrored into each hip frame.
-    unrot = np.exp(1j * roll).reshape(-1, 1)
-    fb = force * unrot
-    force_leg = MIRROR * fb.real + 1j * fb.imag
-    gb = (-1j * g - acc).reshape(-1, 1) * unrot
-    grav_leg = MIRROR * gb.real + 1j * gb.imag
-    # Generalised forces of foot force and gravity: Q_j = sum_i Re(conj(dp_i/dq_j) F_i),
-    # with dp/dtheta1 = -i p (hip to point) and dp/dtheta2 = -i k2 (knee to foot).
-    load = force_leg + m2 * grav_leg
-    q1 = -(f.conj() * load + m1 * (f - k2).conj() * grav_leg).imag
-    q2 = -(k2.conj() * load).imag
-    c2 = np.cos(q[..., 1])
-    hcor = Mc * np.sin(q[..., 1])
-    w1 = qd[..., 0]
-    w2 = qd[..., 1]
-    rhs1 = q1 + hcor * w2 * (2.0 * w1 + w2)
-    rhs2 = q2 - hcor * w1 * w1
-    M11 = model.Ma + 2.0 * Mc * c2
-    M12 = model.Md + Mc * c2
-
-    # Joint servos, implicit in q and qd: tau = u - D qdd with
-    # u = Kp (q_ref - q - h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2, saturated at
-    # the motor limit; servo_solve solves each leg exactly (see there).
-    u = kp * (q_ref - q - h * qd) + kd * (qd_ref - qd) + tau_i
-    D = kd * h + kp * h * h
-    a1 = np.empty(M11.shape)
-    a2 = np.empty(M11.shape)
-    for i in range(u.shape[0]):
+    s, tr, c, mo, gr = state, terrain, state.contact, model, ground
+    L1, L2, m1, m2, g = mo.L1, mo.L2, mo.m1, mo.m2, mo.g
+    D = mo.kd * h + mo.kp * h * h
+    step_cols = tr.step_x.shape[1]
+    force = np.empty(2, dtype=np.complex128)
+    r = np.empty(2, dtype=np.complex128)
+    f = np.empty(2, dtype=np.complex128)
+    k2 = np.empty(2, dtype=np.complex128)
+    for i in range(s.q.shape[0]):
+        rot = complex(math.cos(s.roll[i]), -math.sin(s.roll[i]))  # e^{-i roll}
+        total = 0j
+        moment_ccw = 0.0
         for leg in range(2):
-            a1[i, leg], a2[i, leg], s.tau[i, leg, 0], s.tau[i, leg, 1] = servo_solve(
-                M11[i, leg], M12[i, leg], Me, D, u[i, leg, 0], u[i, leg, 1],
-                rhs1[i, leg], rhs2[i, leg], model.tmax)
+            # Foot, ground contact (eq. 15-24) in ground coordinates, back to the world.
+            foot, fvel, r[leg], f[leg], k2[leg] = foot_point(
+                s.q[i, leg, 0], s.q[i, leg, 1], s.qd[i, leg, 0], s.qd[i, leg, 1], s.pos[i],
+                s.vel[i], rot, s.roll_rate[i], mo.hip[leg], MIRROR[leg], L1, L2)
+            col = leg if step_cols > 1 else 0
+            line = tr.z0[i, leg] + tr.step_height[i, col] * (foot.real > tr.step_x[i, col])
+            w, vw, to_world = ground_point(
+                foot, fvel, t, line, tr.to_ground[i, leg], tr.to_world[i, leg], tr.has_rough,
+                tr.rough_amp[i], tr.rough_k[i], tr.rough_phase[i], tr.has_deck,
+                tr.deck_roll_amp[i, 0], tr.deck_roll_omega[i, 0], tr.deck_heave_amp[i, 0],
+                tr.deck_heave_omega[i, 0], tr.deck_depth[i, 0])
+            (fn, ff, _, c.anchor[i, leg], c.anchored[i, leg], c.ever[i, leg],
+             c.first_anchor[i, leg], c.slip_path[i, leg]) = contact_point(
+                w.real, w.imag, vw.real, vw.imag, c.anchor[i, leg], c.anchored[i, leg],
+                c.ever[i, leg], c.first_anchor[i, leg], c.slip_path[i, leg], gr.k, gr.b,
+                gr.mu_s[i, 0], gr.mu_d[i, 0], gr.k_t, gr.b_t)
+            force[leg] = complex(ff, fn) * to_world
+            total += force[leg]
+            moment_ccw += (r[leg].conjugate() * force[leg]).imag  # r_x F_y - r_y F_x
+            s.normal[i, leg] = fn
+            s.friction[i, leg] = ff
+            s.foot[i, leg] = foot
 
-    # Semi-implicit Euler.
-    qd[..., 0] += h * a1
-    qd[..., 1] += h * a2
-    q += h * qd
-    vel += h * a_base
-    pos += h * vel
-    roll_rate += h * roll_acc
-    roll += h * roll_rate
-    acc[:] = a_base
-    s.normal[:] = fn
-    s.friction[:] = ff
-    s.foot[:] = foot_pos
+        # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
+        a_base = (total + 1j * (thrust[i] - mo.mass * g)) / mo.mass
+        roll_acc = -moment_ccw / mo.inertia
+        if wind.on:
+            # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
+            since = t - wind.gust_start[i]
+            dur = wind.gust_duration[i]
+            shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * since / dur)) if (
+                0.0 <= since <= dur) else 0.0
+            a_base = a_base + (wind.force[i] + wind.gust_force[i] * shape) / mo.mass
+            roll_acc = roll_acc + (wind.moment[i] + wind.gust_moment[i] * shape) / mo.inertia
+
+        # Legs: foot force and apparent gravity, rotated then mirrored into each hip frame.
+        unrot = rot.conjugate()
+        gb = (-1j * g - s.acc[i]) * unrot
+        for leg in range(2):
+            mirror = MIRROR[leg]
+            fb = force[leg] * unrot
+            force_leg = complex(mirror * fb.real, fb.imag)
+            grav_leg = complex(mirror * gb.real, gb.imag)
+            # Generalised forces of foot force and gravity: Q_j = sum_i Re(conj(dp_i/dq_j)
+            # F_i), with dp/dtheta1 = -i p (hip to point) and dp/dtheta2 = -i k2 (knee to foot).
+            load = force_leg + m2 * grav_leg
+            fl, kl = f[leg], k2[leg]
+            q1 = -(fl.conjugate() * load + m1 * (fl - kl).conjugate() * grav_leg).imag
+            q2 = -(kl.conjugate() * load).imag
+            th2 = s.q[i, leg, 1]
+            w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
+            hcor = mo.Mc * math.sin(th2)
+            c2 = math.cos(th2)
+            # Joint servos, implicit in q and qd: tau = u - D qdd with u = Kp (q_ref - q -
+            # h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2, saturated at the motor
+            # limit; servo_solve solves the leg exactly (see there).
+            u1 = (mo.kp * (q_ref[i, leg, 0] - s.q[i, leg, 0] - h * w1)
+                  + mo.kd * (qd_ref[i, leg, 0] - w1) + tau_i[i, leg, 0])
+            u2 = (mo.kp * (q_ref[i, leg, 1] - th2 - h * w2)
+                  + mo.kd * (qd_ref[i, leg, 1] - w2) + tau_i[i, leg, 1])
+            a1, a2, s.tau[i, leg, 0], s.tau[i, leg, 1] = servo_solve(
+                mo.Ma + 2.0 * mo.Mc * c2, mo.Md + mo.Mc * c2, mo.Me, D, u1, u2,
+                q1 + hcor * w2 * (2.0 * w1 + w2), q2 - hcor * w1 * w1, mo.tmax)
+            # Semi-implicit Euler.
+            s.qd[i, leg, 0] = w1 + h * a1
+            s.qd[i, leg, 1] = w2 + h * a2
+            s.q[i, leg, 0] += h * s.qd[i, leg, 0]
+            s.q[i, leg, 1] += h * s.qd[i, leg, 1]
+        s.vel[i] += h * a_base
+        s.pos[i] += h * s.vel[i]
+        s.roll_rate[i] += h * roll_acc
+        s.roll[i] += h * s.roll_rate[i]
+        s.acc[i] = a_base
 
 
 # -- the joint servos' torque limit: an exact solve of one leg's two joints ------------------

@@ -131,50 +131,74 @@ class Terrain:
 def ground_frame(foot_pos, foot_vel, t, line, to_ground, to_world, has_rough, rough_amp,
                  rough_k, rough_phase, has_deck, roll_amp, roll_omega, heave_amp, heave_omega,
                  depth):  # pragma: no cover - compiled
-    """Ground coordinates of the feet at time t.
+    """Ground coordinates of the feet at time t (ground_point per foot).
 
     foot_pos, foot_vel: world (complex), (B, 2); line: each foot's static line height at
     x = 0, (B, 2). Returns (w, vw, to_world_local): position and velocity relative to the
     ground in (tangential, normal) coordinates, and exp(i angle) of the surface under each
     foot. With no deck and no bumps this is exactly (p - i line) e^{-i alpha}, v e^{-i alpha}.
     """
+    w = np.empty(foot_pos.shape, dtype=np.complex128)
+    vw = np.empty(foot_pos.shape, dtype=np.complex128)
+    tw = np.empty(foot_pos.shape, dtype=np.complex128)
+    for i in range(foot_pos.shape[0]):
+        # the terrain's arrays broadcast as numpy would: a batch of 1 serves every row
+        e = i if to_ground.shape[0] > 1 else 0
+        r = i if rough_amp.shape[0] > 1 else 0
+        d = i if roll_amp.shape[0] > 1 else 0
+        for j in range(foot_pos.shape[1]):
+            jj = j if to_ground.shape[1] > 1 else 0
+            w[i, j], vw[i, j], tw[i, j] = ground_point(
+                foot_pos[i, j], foot_vel[i, j], t, line[i if line.shape[0] > 1 else 0,
+                                                        j if line.shape[1] > 1 else 0],
+                to_ground[e, jj], to_world[e, jj], has_rough, rough_amp[r], rough_k[r],
+                rough_phase[r], has_deck, roll_amp[d, 0], roll_omega[d, 0], heave_amp[d, 0],
+                heave_omega[d, 0], depth[d, 0])
+    return w, vw, tw
+
+
+@njit(cache=True)
+def ground_point(p, v, t, line, to_ground, to_world, has_rough, rough_amp, rough_k,
+                 rough_phase, has_deck, roll_amp, roll_omega, heave_amp, heave_omega,
+                 depth):  # pragma: no cover - compiled
+    """One foot's ground coordinates at time t: world position p and velocity v (complex),
+    its line's height at x = 0 and rotations; the bumps (K,) and the deck motion of its entry.
+    Returns (w, vw, to_world_local) as ground_frame."""
     if has_deck:
-        phi = roll_amp * np.sin(roll_omega * t)  # (B, 1)
-        phid = roll_amp * roll_omega * np.cos(roll_omega * t)
-        heave = heave_amp * np.sin(heave_omega * t)
-        heaved = heave_amp * heave_omega * np.cos(heave_omega * t)
-        rot = np.cos(phi) + 1j * np.sin(phi)  # e^{i phi}
-        # Each line's point at x = 0 turns about the roll axis `depth` below it and heaves.
+        phi = roll_amp * math.sin(roll_omega * t)
+        phid = roll_amp * roll_omega * math.cos(roll_omega * t)
+        heave = heave_amp * math.sin(heave_omega * t)
+        heaved = heave_amp * heave_omega * math.cos(heave_omega * t)
+        rot = complex(math.cos(phi), math.sin(phi))  # e^{i phi}
+        # The line's point at x = 0 turns about the roll axis `depth` below it and heaves.
         origin = 1j * line + 1j * (depth * (rot - 1.0) + heave)
         origin_vel = -depth * phid * rot + 1j * heaved
-        tg = to_ground * rot.conj()
+        tg = to_ground * rot.conjugate()
         tw = to_world * rot
-        rel = foot_pos - origin
+        rel = p - origin
         w = rel * tg
         # Velocity relative to the deck point under the foot: v - (o' + i phi' (p - o)).
-        vw = (foot_vel - origin_vel - 1j * phid * rel) * tg
+        vw = (v - origin_vel - 1j * phid * rel) * tg
     else:
-        w = (foot_pos - 1j * line) * to_ground
-        vw = foot_vel * to_ground
+        w = (p - 1j * line) * to_ground
+        vw = v * to_ground
         tw = to_world
     if has_rough:
         s = w.real
-        d = np.zeros(s.shape)
-        dd = np.zeros(s.shape)
-        for k in range(rough_amp.shape[1]):
-            a = rough_amp[:, k:k + 1]
-            kk = rough_k[:, k:k + 1]
-            arg = kk * s + rough_phase[:, k:k + 1]
-            d += a * np.sin(arg)
-            dd += (a * kk) * np.cos(arg)
+        d = 0.0
+        dd = 0.0
+        for k in range(rough_amp.shape[0]):
+            arg = rough_k[k] * s + rough_phase[k]
+            d += rough_amp[k] * math.sin(arg)
+            dd += (rough_amp[k] * rough_k[k]) * math.cos(arg)
         # The surface turns by delta = atan(d'(s)) from the line; the normal gap is the
         # distance above the bump measured along the local normal. delta = 0 leaves w as is.
-        delta = np.arctan(dd)
-        c = np.cos(delta)
-        turn = c - 1j * np.sin(delta)  # e^{-i delta}
-        w = s + 1j * ((w.imag - d) * c)
+        delta = math.atan(dd)
+        c = math.cos(delta)
+        turn = complex(c, -math.sin(delta))  # e^{-i delta}
+        w = complex(s, (w.imag - d) * c)
         vw = vw * turn
-        tw = tw * turn.conj()
+        tw = tw * turn.conjugate()
     return w, vw, tw
 
 

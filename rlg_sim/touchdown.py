@@ -69,18 +69,21 @@ class TouchdownDetector:
 def _detect(effort, dt, baseline, signal, above_s, below_s, contact,
             threshold, release, debounce_s, alpha):  # pragma: no cover - compiled
     """One detector update in place; returns whether any leg is in contact."""
-    dev = np.abs(effort - baseline)
-    sig = dev[..., 0]
-    for j in range(1, effort.shape[-1]):
-        sig = np.maximum(sig, dev[..., j])
-    signal[:] = sig
-    above_s[:] = np.where(signal > threshold, above_s + dt, 0.0)
-    below_s[:] = np.where(signal < release, below_s + dt, 0.0)
-    # A tiny epsilon so that debounce_s = n * dt triggers after n samples, not n + 1.
-    on = above_s >= debounce_s - 1e-9
-    off = below_s >= debounce_s - 1e-9
-    contact[:] = (contact | on) & ~off
-    free = ~contact
-    for j in range(effort.shape[-1]):
-        baseline[..., j] += np.where(free, alpha * (effort[..., j] - baseline[..., j]), 0.0)
-    return contact.any()
+    any_contact = False
+    for i in range(effort.shape[0]):
+        for leg in range(2):
+            sig = 0.0
+            for j in range(effort.shape[2]):
+                sig = max(sig, abs(effort[i, leg, j] - baseline[i, leg, j]))
+            signal[i, leg] = sig
+            above_s[i, leg] = above_s[i, leg] + dt if sig > threshold else 0.0
+            below_s[i, leg] = below_s[i, leg] + dt if sig < release else 0.0
+            # A tiny epsilon so that debounce_s = n * dt triggers after n samples, not n + 1.
+            on = above_s[i, leg] >= debounce_s - 1e-9
+            off = below_s[i, leg] >= debounce_s - 1e-9
+            contact[i, leg] = (contact[i, leg] or on) and not off
+            if not contact[i, leg]:  # the baseline follows a leg in the air
+                for j in range(effort.shape[2]):
+                    baseline[i, leg, j] += alpha * (effort[i, leg, j] - baseline[i, leg, j])
+            any_contact = any_contact or contact[i, leg]
+    return any_contact

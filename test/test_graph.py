@@ -132,10 +132,15 @@ def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
         assert procs["sim_plant"].poll() is None and procs["touchdown_detector"].poll() is None
         assert seen["touchdown"][-1] is True  # the detector keeps its state
         # 2. Restart a controller, then kill the plant: the controller stops commanding.
+        d0 = len(seen["lc_diag"])
         procs.update(start_nodes("sim", CONFIG, tmp_path / "restart", env=domain,
                                  only=("level_controller",)))
         n_cmd = len(seen["cmd"])
         assert client.spin_until(lambda: len(seen["cmd"]) > n_cmd + 20, 60)
+        # ... and engaged by the latched touchdown: a controller that never heard it would
+        # hold the descent posture on its timer, IMU or not (flaky-hunt caught one late).
+        assert client.spin_until(lambda: any(m == "levelling" for _, m in seen["lc_diag"][d0:]),
+                                 60)
         # The test will take over /clock from where the plant stops, so the controller's
         # sim-time timers keep running: only its stale-IMU guard can keep it quiet then.
         clock = node.create_publisher(Clock, "/clock", 10)
