@@ -163,6 +163,11 @@ class ImuRollSensor:
         self._next_t = 0.0
         self._roll_array = None
 
+    @property
+    def next_sample_s(self) -> float:
+        """Time [s] of the next sample: until then calls return the held estimate."""
+        return self._next_t
+
     def __call__(self, t: float, plant: Any) -> Any:
         import numpy as np
 

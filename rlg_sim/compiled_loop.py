@@ -91,6 +91,22 @@ class ThrustLoop(NamedTuple):
     release_s: float
 
 
+class EstimateLoop(NamedTuple):
+    """The roll estimate's input, held over the call, and its error metrics: measured roll
+    [rad] and gyro rate [rad/s] (B,), whether they are given (else the true ones), the
+    running squared-error sum, maximum and maximum near touchdown [rad] (B,), the window
+    after touchdown [s]."""
+
+    measured: bool
+    roll: NDArray
+    has_rate: bool
+    rate: NDArray
+    err_sq_sum: NDArray
+    err_max: NDArray
+    err_touchdown: NDArray
+    window_s: float
+
+
 class MetricsLoop(NamedTuple):
     """LandingMetrics' running values (B, ...) and the tip-over limit [rad]."""
 
@@ -109,16 +125,27 @@ class MetricsLoop(NamedTuple):
 
 @njit(cache=True)
 def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, wind,
-                servo, det, level, thrust_loop, m):  # pragma: no cover - compiled
-    """Control periods k0 .. k0 + n - 1 on the true roll; returns the plant's time [s].
+                servo, det, level, thrust_loop, m, est):  # pragma: no cover - compiled
+    """Control periods k0 .. k0 + n - 1; returns the plant's time [s].
 
     The same steps, in the same order, as LandingStepper.control() then .advance(): see
-    there. state: PlantState; model, ground, terrain, wind: the Plant's structures.
+    there. state: PlantState; model, ground, terrain, wind: the Plant's structures; est:
+    the controller's roll input when measured (an estimate held over these periods, as an
+    IMU between samples) and the estimate's error metrics.
     """
     b = state.q.shape[0]
     s, lv, c = state, level, state.contact
     for k in range(k0, k0 + n):
         t = k * dt
+        roll = est.roll if est.measured else s.roll
+        rate = est.rate if est.has_rate else s.roll_rate
+        if est.measured:  # the estimate against the true roll (LandingMetrics.estimate)
+            for i in range(b):
+                err = abs(roll[i] - s.roll[i])
+                est.err_sq_sum[i] += err * err
+                est.err_max[i] = max(est.err_max[i], err)
+                if m.touchdown_t[i] <= t <= m.touchdown_t[i] + est.window_s:
+                    est.err_touchdown[i] = max(est.err_touchdown[i], err)
         # -- control: detector, switch-on at detected touchdown, level law, joint targets
         if _detect(s.tau, dt, det.baseline, det.signal, det.above_s, det.below_s,
                    det.contact, det.threshold, det.release, det.debounce_s, det.alpha):
@@ -135,7 +162,7 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
                 lv.active[i] = True
         if lv.uses_load:
             _low_pass(lv.load, s.tau[:, 1, 0] - s.tau[:, 0, 0], lv.load_filter_s, dt)
-        _level_update_law(s.roll, s.roll_rate, lv.load, lv.active, lv.integral, lv.y_inc,
+        _level_update_law(roll, rate, lv.load, lv.active, lv.integral, lv.y_inc,
                           lv.error, lv.clamped, lv.kp, lv.ki, lv.rate_gain, lv.load_gain,
                           lv.limit, dt)
         if lv.active.any():

@@ -33,6 +33,9 @@ from .terrain import Terrain
 
 #: A roll sensor: (t [s], plant) -> measured roll [rad], shape (B,). A sensor may also
 #: offer `roll_rate` (the gyro's rate [rad/s], (B,)); the pi_rate_load law then uses it.
+#: One that samples (an IMU) and offers `next_sample_s` (the time [s] of its next sample,
+#: holding its output until then) is called once per sample only, the periods between
+#: compiled.
 RollSensor = Callable[[float, Plant], NDArray]
 
 
@@ -88,6 +91,19 @@ def run_landing(
     if roll_sensor is None and not record:  # the sweep's case: compiled, no Python per period
         for k in range(0, n_steps, every):
             stepper.run(min(every, n_steps - k))
+            if progress is not None:
+                progress(stepper.k, n_steps)
+    elif hasattr(roll_sensor, "next_sample_s") and not record:
+        # An IMU: Python once per sample, the periods up to the next one compiled, on the
+        # estimate it holds in between (as the sensor returns it every period).
+        dt = params.control_dt
+        while stepper.k < n_steps:
+            roll = roll_sensor(stepper.t, plant)
+            held = 1
+            while (stepper.k + held < n_steps
+                   and (stepper.k + held) * dt + 1e-12 < roll_sensor.next_sample_s):
+                held += 1
+            stepper.run(held, roll, getattr(roll_sensor, "roll_rate", None))
             if progress is not None:
                 progress(stepper.k, n_steps)
     for k in range(stepper.k, n_steps):

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from .conditions import Conditions
 from .controllers import REACH_MARGIN_M, JointPid, LevelController, ThrustController
 from .leg import bias_forces
-from .metrics import LandingMetrics, leg_vertical_length
+from .metrics import TOUCHDOWN_WINDOW_S, LandingMetrics, leg_vertical_length
 from .params import Params
 from .plant import Plant
 from .terrain import Terrain
@@ -157,15 +157,18 @@ class LandingStepper:
             self._record(self.k)
         self.k += 1
 
-    def run(self, n: int) -> None:
-        """n control periods on the plant's true roll: control() then advance(), n times, as
-        one compiled call (rlg_sim.compiled_loop) with no Python per period. Not while
-        recording the series (they are kept per period in Python): use control/advance."""
+    def run(self, n: int, roll: NDArray | None = None, roll_rate: NDArray | None = None) -> None:
+        """n control periods: control(roll, roll_rate) then advance(), n times, as one
+        compiled call (rlg_sim.compiled_loop) with no Python per period. roll, roll_rate:
+        as control()'s, held over the n periods (an IMU's estimate between its samples);
+        None: the plant's true ones. Not while recording the series (they are kept per
+        period in Python): use control() and advance() then."""
         if self._series is not None:
             raise ValueError("run() keeps no series: record=0, or call control() and "
                              "advance() per period")
         from .compiled_loop import (
             DetectorLoop,
+            EstimateLoop,
             LevelLoop,
             MetricsLoop,
             ServoLoop,
@@ -202,11 +205,22 @@ class LandingStepper:
         metrics = MetricsLoop(m.touchdown_t, m.first_leg, m.lc_trigger_t, m.last_unlevel_t,
                               m.max_abs_roll, m.peak_torque, m.length_at_touchdown, m.tipped,
                               m.torque_sat_s, m.reach_sat_s, sc.tip_over_roll)
+        measured = roll is not None
+        empty = np.zeros(0)
+        m.err_touchdown = np.array(m.err_touchdown, dtype=float)  # written in place from here
+        estimate = EstimateLoop(
+            measured, np.ascontiguousarray(roll, dtype=float) if measured else empty,
+            roll_rate is not None,
+            np.ascontiguousarray(roll_rate, dtype=float) if roll_rate is not None else empty,
+            m.err_sq_sum, m.err_max, m.err_touchdown, TOUCHDOWN_WINDOW_S)
         plant.time = run_periods(self.k, n, self.dt, p.physics_dt, p.physics_substeps,
                                  plant.time, s, plant.model, plant._ground, plant._terrain,
-                                 plant._wind, servo, detector, level, thrust, metrics)
+                                 plant._wind, servo, detector, level, thrust, metrics,
+                                 estimate)
         self.k += n
-        self.roll_measured = s.roll
+        if measured:
+            m.estimates += n
+        self.roll_measured = s.roll if roll is None else roll
         self.y_inc = lv.y_inc
 
     def _record(self, k: int) -> None:

@@ -149,3 +149,29 @@ def test_the_compiled_loop_is_control_then_advance_bit_for_bit():
     assert (a["outcome"] == OUTCOMES.index("levelled")).any()
     np.testing.assert_array_equal(compiled.plant.state.q, python.plant.state.q)
     assert compiled.plant.time == python.plant.time
+
+
+def test_with_the_imu_in_the_loop_only_the_samples_run_in_python():
+    """run_landing on an IMU (what `rlg sim --json` runs): the sensor is called once per
+    sample and the periods in between run compiled on its held estimate, with the very
+    metrics (estimate errors included) of calling it every period."""
+    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+
+    class Counted(ImuRollSensor):
+        calls = 0
+
+        def __call__(self, t, plant):
+            Counted.calls += 1
+            return super().__call__(t, plant)
+
+    options = imu_options_from_config(None)
+    duration = 2.5
+    fast = run_landing(PARAMS, roll_sensor=Counted(**options), record=False,
+                       duration_s=duration)
+    assert Counted.calls == round(duration * options["rate_hz"])  # once per sample
+    sensor = ImuRollSensor(**options)
+    stepper = LandingStepper(PARAMS)
+    for _ in range(int(round(duration / PARAMS.control_dt))):
+        stepper.advance(stepper.control(sensor(stepper.t, stepper.plant), sensor.roll_rate))
+    _same(fast.metrics, stepper.finish())
+    assert "roll_estimate_rms_error_rad" in fast.metrics
