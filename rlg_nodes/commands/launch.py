@@ -112,8 +112,11 @@ class Recorder:
     The simulator's truth (base pose, contact) is timed by its header stamps, the sim time of
     the state it carries: timing it by arrival would shift it by however long this monitor was
     kept waiting (its sim clock jumps to the newest /clock while older messages queue), which
-    on a loaded machine moved the measured touchdown by 20 ms. Topics without a stamp
-    (imu/roll, touchdown, level_controller/state, sim/slip) are stamped on arrival.
+    on a loaded machine moved the measured touchdown by 20 ms. The controller's switch-on is
+    timed by the detector's stamped verdicts (touchdown/state: the controller engages on the
+    sample the verdict covers); the latched touchdown, timed by arrival, only where they are
+    missing (it once read 0.37 s late). Topics without a stamp (imu/roll,
+    level_controller/state, sim/slip) are stamped on arrival.
     """
 
     def __init__(self, node: Any) -> None:
@@ -122,13 +125,13 @@ class Recorder:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, Float64, Float64MultiArray
 
-        from rlg_nodes.touchdown_detector import LATCHED_QOS
+        from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
         from rlg_sim.plant import LEGS
 
         self.node = node
         self.series: dict[str, list] = {k: [] for k in (
             "roll", "roll_est", "contact_left", "contact_right", "slip", "q", "effort",
-            "touchdown", "lc_state")}
+            "touchdown", "verdict", "lc_state")}
         best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         sub = node.create_subscription
         sub(PoseStamped, "sim/base_pose", self._on_pose, 100)
@@ -140,6 +143,9 @@ class Recorder:
         sub(Float64MultiArray, "sim/slip", lambda m: self._add("slip", list(m.data)), 100)
         sub(JointState, "joint_states", self._on_js, best_effort)
         sub(Bool, "touchdown", lambda m: self._add("touchdown", m.data), LATCHED_QOS)
+        sub(Float64MultiArray, "touchdown/state", lambda m: self.series["verdict"].append(
+            (m.data[0] + 1e-9 * m.data[1], m.data[2] > 0.5)) if len(m.data) >= 3 else None,
+            STATE_QOS)
         sub(Float64MultiArray, "level_controller/state",
             lambda m: self._add("lc_state", list(m.data)), 100)
 
@@ -187,7 +193,9 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
     t_q, q = arr("q", 4)
     _, effort = arr("effort", 4)
     contacts = [arr(f"contact_{leg}", 2) for leg in ("left", "right")]
-    td_rows = [t for t, v in series["touchdown"] if v]
+    # the first stamped verdict of touchdown, else the latched message's arrival
+    td_rows = ([t for t, v in series.get("verdict", []) if v]
+               or [t for t, v in series["touchdown"] if v])
     slip_rows = series["slip"]
     slip = list(slip_rows[-1][1]) if slip_rows else []
     slip = (slip + [math.nan] * 4)[:4]
