@@ -4,123 +4,19 @@
 same arrays and through the same compiled kernels (detector, level law, inverse kinematics,
 joint servos, thrust, physics step, streaming metrics), so a landing or a whole batch runs
 without returning to the interpreter. It covers what the sweep and `rlg sim --true-roll` run:
-the plant's own roll and rate as the controller's input, metrics only (no series). The
-structures below name the arrays each part keeps; every array is shared with its Python
-object and updated in place.
+the plant's own roll and rate as the controller's input, metrics only (no series). Each part
+hands the loop its state as a named structure of its own (JointPid.loop_state() ...), whose
+arrays are the Python object's, updated in place.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 from numba import njit
-from numpy.typing import NDArray
 
 from .controllers import _joint_targets, _level_update_law, _low_pass, _pid_update, _thrust
 from .metrics import LEVEL_TOLERANCE_RAD, _track, _track_limits, vertical_length
 from .plant import physics_step
 from .touchdown import _detect
-
-
-class ServoLoop(NamedTuple):
-    """JointPid's state and gains: integral torque [N m], reference rate [rad/s] and the
-    previous reference [rad], (B, 2, 2); Ki, torque limit, D on the error, its filter [s]."""
-
-    tau_i: NDArray
-    qd_ref: NDArray
-    q_ref_prev: NDArray
-    ki: float
-    tmax: float
-    on_error: bool
-    filter_s: float
-
-
-class DetectorLoop(NamedTuple):
-    """TouchdownDetector's state (B, 2) per leg and its thresholds [N m], debounce [s] and
-    baseline step alpha; touchdown (B,), first_leg (B,)."""
-
-    baseline: NDArray
-    signal: NDArray
-    above_s: NDArray
-    below_s: NDArray
-    contact: NDArray
-    touchdown: NDArray
-    first_leg: NDArray
-    threshold: float
-    release: float
-    debounce_s: float
-    alpha: float
-
-
-class LevelLoop(NamedTuple):
-    """LevelController's state (B,) and gains (B,), the clamp [m], the descent posture [m],
-    the links [m] and reach bounds [m] of the inverse kinematics; q_ref (B, 2, 2) [rad] and
-    reach_clamped (B, 2) its output."""
-
-    integral: NDArray
-    active: NDArray
-    y_inc: NDArray
-    error: NDArray
-    clamped: NDArray
-    load: NDArray
-    kp: NDArray
-    ki: NDArray
-    rate_gain: NDArray
-    load_gain: NDArray
-    load_filter_s: NDArray
-    uses_load: bool
-    limit: float
-    foot_x: float
-    foot_y: float
-    L1: float
-    L2: float
-    reach_lo: float
-    reach_hi: float
-    q_ref: NDArray
-    reach_clamped: NDArray
-
-
-class ThrustLoop(NamedTuple):
-    """ThrustController's first-contact times [s] (B,), gain [N s/m], descent rates [m/s]
-    (B,), weight [N] and release time [s]."""
-
-    contact_time: NDArray
-    gain: float
-    descent_rate: NDArray
-    mg: float
-    release_s: float
-
-
-class EstimateLoop(NamedTuple):
-    """The roll estimate's input, held over the call, and its error metrics: measured roll
-    [rad] and gyro rate [rad/s] (B,), whether they are given (else the true ones), the
-    running squared-error sum, maximum and maximum near touchdown [rad] (B,), the window
-    after touchdown [s]."""
-
-    measured: bool
-    roll: NDArray
-    has_rate: bool
-    rate: NDArray
-    err_sq_sum: NDArray
-    err_max: NDArray
-    err_touchdown: NDArray
-    window_s: float
-
-
-class MetricsLoop(NamedTuple):
-    """LandingMetrics' running values (B, ...) and the tip-over limit [rad]."""
-
-    touchdown_t: NDArray
-    first_leg: NDArray
-    lc_trigger_t: NDArray
-    last_unlevel_t: NDArray
-    max_abs_roll: NDArray
-    peak_torque: NDArray
-    length_at_touchdown: NDArray
-    tipped: NDArray
-    torque_sat_s: NDArray
-    reach_sat_s: NDArray
-    tip_limit: float
 
 
 @njit(cache=True)

@@ -6,6 +6,7 @@ Plain numpy with a leading batch axis B; each `update` takes SI values and dt [s
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -16,6 +17,58 @@ from .params import JointPidParams, LegParams, LevelParams, ScenarioParams
 
 #: Foot targets stay this far inside the leg's reach [m] (joint_targets' default margin).
 REACH_MARGIN_M = 0.005
+
+
+class ServoLoop(NamedTuple):
+    """JointPid's state and gains: integral torque [N m], reference rate [rad/s] and the
+    previous reference [rad], (B, 2, 2); Ki, torque limit, D on the error, its filter [s]."""
+
+    tau_i: NDArray
+    qd_ref: NDArray
+    q_ref_prev: NDArray
+    ki: float
+    tmax: float
+    on_error: bool
+    filter_s: float
+
+
+class LevelLoop(NamedTuple):
+    """LevelController's state (B,) and gains (B,), the clamp [m], the descent posture [m],
+    the links [m] and reach bounds [m] of the inverse kinematics; q_ref (B, 2, 2) [rad] and
+    reach_clamped (B, 2) its output."""
+
+    integral: NDArray
+    active: NDArray
+    y_inc: NDArray
+    error: NDArray
+    clamped: NDArray
+    load: NDArray
+    kp: NDArray
+    ki: NDArray
+    rate_gain: NDArray
+    load_gain: NDArray
+    load_filter_s: NDArray
+    uses_load: bool
+    limit: float
+    foot_x: float
+    foot_y: float
+    L1: float
+    L2: float
+    reach_lo: float
+    reach_hi: float
+    q_ref: NDArray
+    reach_clamped: NDArray
+
+
+class ThrustLoop(NamedTuple):
+    """ThrustController's first-contact times [s] (B,), gain [N s/m], descent rates [m/s]
+    (B,), weight [N] and release time [s]."""
+
+    contact_time: NDArray
+    gain: float
+    descent_rate: NDArray
+    mg: float
+    release_s: float
 
 
 class JointPid:
@@ -50,6 +103,15 @@ class JointPid:
         _pid_update(self.tau_i, self.qd_ref, self._q_ref_prev, q_ref, q, tau_applied, g.ki,
                     g.max_torque, dt, g.derivative_on == "error", g.reference_rate_filter_s)
         return self.tau_i
+
+    def loop_state(self, q_ref0: NDArray) -> ServoLoop:
+        """The state the compiled loop updates in place (q_ref0: the first reference [rad],
+        where no update has run yet)."""
+        if self._q_ref_prev is None:
+            self._q_ref_prev = np.array(q_ref0, dtype=float)
+        g = self.gains
+        return ServoLoop(self.tau_i, self.qd_ref, self._q_ref_prev, g.ki, g.max_torque,
+                         g.derivative_on == "error", g.reference_rate_filter_s)
 
 
 class LevelController:
@@ -133,6 +195,17 @@ class LevelController:
                           self._ki, self._rate_gain, self._load_gain, g.max_height_change, dt)
         return self.y_inc
 
+    def loop_state(self, foot_x: float, foot_y: float, leg: LegParams, q_ref: NDArray,
+                   reach_clamped: NDArray) -> LevelLoop:
+        """The state the compiled loop updates in place, with the inverse kinematics of the
+        descent posture's feet (foot_x, foot_y [m]) into q_ref (B, 2, 2) [rad] and
+        reach_clamped (B, 2)."""
+        return LevelLoop(self.integral, self.active, self.y_inc, self.error, self.clamped,
+                         self.load, self._kp, self._ki, self._rate_gain, self._load_gain,
+                         self._load_filter_s, self._uses_load, self.gains.max_height_change,
+                         foot_x, foot_y, leg.L1, leg.L2, leg.reach_min + REACH_MARGIN_M,
+                         leg.reach_max - REACH_MARGIN_M, q_ref, reach_clamped)
+
     @staticmethod
     def foot_targets(y_inc: NDArray, foot_x: float, foot_y: float) -> tuple[NDArray, NDArray]:
         """Foot targets (x, y) [m] in each hip frame, (B, 2): left shortens by y_inc."""
@@ -178,6 +251,12 @@ class ThrustController:
         sc = self.sc
         return _thrust(t, np.asarray(vy, dtype=float), touched, self.contact_time,
                        sc.thrust_gain, self.descent_rate, self.mg, sc.thrust_release_s)
+
+    def loop_state(self) -> ThrustLoop:
+        """The state the compiled loop updates in place."""
+        sc = self.sc
+        return ThrustLoop(self.contact_time, sc.thrust_gain, self.descent_rate, self.mg,
+                          sc.thrust_release_s)
 
 
 # -- compiled kernels (numba) of the updates above ------------------------------------------

@@ -11,7 +11,7 @@ Arrays have a leading batch axis B; times are in seconds, angles in radians.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -270,6 +270,38 @@ def summarize(params: Params, run: dict[str, Any] | None = None, **series: Any) 
 
 # -- streaming: inside the closed loop -------------------------------------------------------
 
+class EstimateLoop(NamedTuple):
+    """The roll estimate's input, held over the call, and its error metrics: measured roll
+    [rad] and gyro rate [rad/s] (B,), whether they are given (else the true ones), the
+    running squared-error sum, maximum and maximum near touchdown [rad] (B,), the window
+    after touchdown [s]."""
+
+    measured: bool
+    roll: NDArray
+    has_rate: bool
+    rate: NDArray
+    err_sq_sum: NDArray
+    err_max: NDArray
+    err_touchdown: NDArray
+    window_s: float
+
+
+class MetricsLoop(NamedTuple):
+    """LandingMetrics' running values (B, ...) and the tip-over limit [rad]."""
+
+    touchdown_t: NDArray
+    first_leg: NDArray
+    lc_trigger_t: NDArray
+    last_unlevel_t: NDArray
+    max_abs_roll: NDArray
+    peak_torque: NDArray
+    length_at_touchdown: NDArray
+    tipped: NDArray
+    torque_sat_s: NDArray
+    reach_sat_s: NDArray
+    tip_limit: float
+
+
 class LandingMetrics:
     """The landing's metrics, updated once per control period for every entry of a batch.
 
@@ -303,12 +335,12 @@ class LandingMetrics:
         self.err_sq_sum += err * err
         np.maximum(self.err_max, err, out=self.err_max)
         near = (t >= self.touchdown_t) & (t <= self.touchdown_t + TOUCHDOWN_WINDOW_S)
-        self.err_touchdown = np.where(near, np.maximum(self.err_touchdown, err),
-                                      self.err_touchdown)
+        self.err_touchdown[...] = np.where(near, np.maximum(self.err_touchdown, err),
+                                           self.err_touchdown)
 
     def triggered(self, t: float, newly: NDArray) -> None:
         """The level controller switched on at time t [s] where `newly` (B,) is true."""
-        self.lc_trigger_t = np.where(newly, t, self.lc_trigger_t)
+        self.lc_trigger_t[newly] = t
 
     def update(self, t_end: float, state: Any, dt: float, level_clamped: NDArray,
                reach_clamped: NDArray, active: NDArray) -> None:
@@ -322,11 +354,29 @@ class LandingMetrics:
         if _track(t_end, state.roll, state.tau, state.contact.ever, state.normal,
                   self.touchdown_t, self.first_leg, self.last_unlevel_t, self.max_abs_roll,
                   self.peak_torque, self.tipped, LEVEL_TOLERANCE_RAD, s.tip_over_roll):
-            self.length_at_touchdown = np.where(
+            self.length_at_touchdown[...] = np.where(
                 (self.touchdown_t == t_end)[:, None],
                 leg_vertical_length(state.q, self.params.leg), self.length_at_touchdown)
         _track_limits(state.tau, self.params.joint_pid.max_torque, level_clamped,
                       reach_clamped, active, self.torque_sat_s, self.reach_sat_s, dt)
+
+    def loop_state(self) -> MetricsLoop:
+        """The running values the compiled loop updates in place."""
+        return MetricsLoop(self.touchdown_t, self.first_leg, self.lc_trigger_t,
+                           self.last_unlevel_t, self.max_abs_roll, self.peak_torque,
+                           self.length_at_touchdown, self.tipped, self.torque_sat_s,
+                           self.reach_sat_s, self.params.scenario.tip_over_roll)
+
+    def estimate_loop(self, roll: NDArray | None, roll_rate: NDArray | None) -> EstimateLoop:
+        """The controller's roll input held over a compiled call (None: the true roll and
+        rate) and the estimate's error sums it updates in place."""
+        empty = np.zeros(0)
+        return EstimateLoop(
+            roll is not None,
+            np.ascontiguousarray(roll, dtype=float) if roll is not None else empty,
+            roll_rate is not None,
+            np.ascontiguousarray(roll_rate, dtype=float) if roll_rate is not None else empty,
+            self.err_sq_sum, self.err_max, self.err_touchdown, TOUCHDOWN_WINDOW_S)
 
     def finish(self, end_t: float, state: Any, y_inc: NDArray, law: NDArray) -> dict[str, NDArray]:
         """The metrics at end_t [s]: state the plant's final state, y_inc [m] (B,) the level

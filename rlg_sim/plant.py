@@ -259,11 +259,16 @@ class Plant:
         integral torque of the joint controllers [N m], (B, 2, 2); thrust: vertical rotor
         force on the base [N], (B,).
         """
-        physics_step(h, q_ref, qd_ref, tau_i, thrust, self.state, self.model, self._ground,
-                     self._terrain, self._wind, self.time)
+        physics_step(h, q_ref, qd_ref, tau_i, thrust, self.state, *self.structures(),
+                     self.time)
         self.time += h
 
     # -- derived quantities -------------------------------------------------------------
+    def structures(self) -> tuple[ModelConstants, GroundModel, TerrainArrays, WindArrays]:
+        """What physics_step reads besides the state: the model's constants, the ground, the
+        terrain and the wind, as the compiled structures (model, ground, terrain, wind)."""
+        return self.model, self._ground, self._terrain, self._wind
+
     def imu_motion(self) -> tuple[NDArray, NDArray]:
         """What an IMU at the base's CoM senses, in REP 103 body axes (x forward, y left, z up).
 

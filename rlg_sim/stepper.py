@@ -20,9 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .conditions import Conditions
-from .controllers import REACH_MARGIN_M, JointPid, LevelController, ThrustController
+from .controllers import JointPid, LevelController, ThrustController
 from .leg import bias_forces
-from .metrics import TOUCHDOWN_WINDOW_S, LandingMetrics, leg_vertical_length
+from .metrics import LandingMetrics, leg_vertical_length
 from .params import Params
 from .plant import Plant
 from .terrain import Terrain
@@ -166,62 +166,25 @@ class LandingStepper:
         if self._series is not None:
             raise ValueError("run() keeps no series: record=0, or call control() and "
                              "advance() per period")
-        from .compiled_loop import (
-            DetectorLoop,
-            EstimateLoop,
-            LevelLoop,
-            MetricsLoop,
-            ServoLoop,
-            ThrustLoop,
-            run_periods,
-        )
+        from .compiled_loop import run_periods
 
         p, plant, s = self.params, self.plant, self.plant.state
-        pid, det, lv, th, m = self.pid, self.detector, self.level, self.thrust_ctl, self.metrics
-        if det.baseline is None:  # as the detector's first update starts it
-            det.baseline = np.asarray(s.tau, dtype=float).copy()
-        if det.joints != [0, 1]:
-            raise ValueError("run(): the compiled loop watches both joints of each leg")
-        g = pid.gains
-        servo = ServoLoop(pid.tau_i, pid.qd_ref, pid._q_ref_prev, g.ki, g.max_torque,
-                          g.derivative_on == "error", g.reference_rate_filter_s)
-        tp = p.touchdown
-        detector = DetectorLoop(det.baseline, det.signal, det._above_s, det._below_s,
-                                det.contact, det.touchdown, det.first_leg, tp.threshold,
-                                tp.release, tp.debounce_s, min(self.dt / det.baseline_tau_s, 1.0))
-        self.q_ref = np.array(self.q_ref, dtype=float)  # written in place from here
-        self.reach_clamped = np.array(self.reach_clamped, dtype=bool)
-        leg = p.leg
-        level = LevelLoop(lv.integral, lv.active, lv.y_inc, lv.error, lv.clamped, lv.load,
-                          lv._kp, lv._ki, lv._rate_gain, lv._load_gain, lv._load_filter_s,
-                          lv._uses_load, lv.gains.max_height_change, p.foot_x, p.foot_y,
-                          leg.L1, leg.L2, leg.reach_min + REACH_MARGIN_M,
-                          leg.reach_max - REACH_MARGIN_M,
-                          self.q_ref, self.reach_clamped)
-        sc = p.scenario
-        thrust = ThrustLoop(th.contact_time, sc.thrust_gain, th.descent_rate, th.mg,
-                            sc.thrust_release_s)
-        m.length_at_touchdown = np.array(m.length_at_touchdown, dtype=float)
-        metrics = MetricsLoop(m.touchdown_t, m.first_leg, m.lc_trigger_t, m.last_unlevel_t,
-                              m.max_abs_roll, m.peak_torque, m.length_at_touchdown, m.tipped,
-                              m.torque_sat_s, m.reach_sat_s, sc.tip_over_roll)
-        measured = roll is not None
-        empty = np.zeros(0)
-        m.err_touchdown = np.array(m.err_touchdown, dtype=float)  # written in place from here
-        estimate = EstimateLoop(
-            measured, np.ascontiguousarray(roll, dtype=float) if measured else empty,
-            roll_rate is not None,
-            np.ascontiguousarray(roll_rate, dtype=float) if roll_rate is not None else empty,
-            m.err_sq_sum, m.err_max, m.err_touchdown, TOUCHDOWN_WINDOW_S)
-        plant.time = run_periods(self.k, n, self.dt, p.physics_dt, p.physics_substeps,
-                                 plant.time, s, plant.model, plant._ground, plant._terrain,
-                                 plant._wind, servo, detector, level, thrust, metrics,
-                                 estimate)
+        if not isinstance(self.q_ref, np.ndarray) or self.q_ref.dtype != float:
+            self.q_ref = np.array(self.q_ref, dtype=float)  # written in place from here
+        if self.reach_clamped.dtype != bool:
+            self.reach_clamped = np.array(self.reach_clamped, dtype=bool)
+        plant.time = run_periods(
+            self.k, n, self.dt, p.physics_dt, p.physics_substeps, plant.time, s,
+            *plant.structures(), self.pid.loop_state(self.q_ref),
+            self.detector.loop_state(s.tau, self.dt),
+            self.level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref, self.reach_clamped),
+            self.thrust_ctl.loop_state(), self.metrics.loop_state(),
+            self.metrics.estimate_loop(roll, roll_rate))
         self.k += n
-        if measured:
-            m.estimates += n
+        if roll is not None:
+            self.metrics.estimates += n
         self.roll_measured = s.roll if roll is None else roll
-        self.y_inc = lv.y_inc
+        self.y_inc = self.level.y_inc
 
     def _record(self, k: int) -> None:
         ser, s, b = self._series, self.plant.state, self.batch

@@ -11,11 +11,30 @@ first contact of any leg until `rearm()`. Arrays have a leading batch axis B.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 from .params import TouchdownParams
+
+
+class DetectorLoop(NamedTuple):
+    """TouchdownDetector's state (B, 2) per leg and its thresholds [N m], debounce [s] and
+    baseline step alpha; touchdown (B,), first_leg (B,)."""
+
+    baseline: NDArray
+    signal: NDArray
+    above_s: NDArray
+    below_s: NDArray
+    contact: NDArray
+    touchdown: NDArray
+    first_leg: NDArray
+    threshold: float
+    release: float
+    debounce_s: float
+    alpha: float
 
 
 class TouchdownDetector:
@@ -45,6 +64,18 @@ class TouchdownDetector:
         self._above_s = np.zeros((b, 2))
         self._below_s = np.zeros((b, 2))
         self.signal = np.zeros((b, 2))
+
+    def loop_state(self, effort: NDArray, dt: float) -> DetectorLoop:
+        """The state the compiled loop updates in place, for control periods of dt [s];
+        effort [N m] (B, 2, 2) starts the baseline where no update has run yet."""
+        if self.joints != [0, 1]:
+            raise ValueError("the compiled loop watches both joints of each leg")
+        if self.baseline is None:
+            self.baseline = np.asarray(effort, dtype=float).copy()
+        p = self.params
+        return DetectorLoop(self.baseline, self.signal, self._above_s, self._below_s,
+                            self.contact, self.touchdown, self.first_leg, p.threshold,
+                            p.release, p.debounce_s, min(dt / self.baseline_tau_s, 1.0))
 
     def update(self, effort: NDArray, dt: float) -> NDArray:
         """Feed efforts [N m] of shape (B, 2, 2) (batch, leg, joint); returns contact (B, 2)."""
