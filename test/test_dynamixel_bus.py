@@ -6,6 +6,9 @@ that clock, not on how the machine schedules threads. The SDK's own reply timeou
 is only reached where a servo does not answer at all. Speeds are in bench/bench_dynamixel_bus.py.
 """
 
+import os
+import tty
+
 import dynamixel_sdk as sdk
 import dynamixel_sdk.port_handler as sdk_port
 import pytest
@@ -206,6 +209,43 @@ def test_hang_up_is_survived_and_the_port_reopened(emu):
     assert bus.service() and bus.reopen_count == 1
     assert all(x.ok for x in bus.read_feedback())
     assert bus.comm_fault() == []
+    bus.close()
+
+
+def test_a_reused_device_path_is_not_taken_for_the_servo_bus(emu):
+    """The adapter goes; another device gets its path (a pty name is reused by the next one
+    opened): the bus does not resume on a device whose servos do not answer, says so, and
+    resumes once the servo bus itself is back."""
+    clock = Clock()
+
+    def port_at(path: str):
+        """The emulator's served port while the path leads to it, else the SDK's own."""
+        if os.path.realpath(path) == emu.device:
+            return emu.served_port(path)
+        return sdk.PortHandler(path)
+
+    bus = make_bus(emu, clock, port_factory=port_at, reopen_interval_s=0.5)
+    assert bus.check_servos()
+    emu.hang_up()
+    assert not any(x.ok for x in bus.read_feedback()) and bus.port_lost
+    master, slave = os.openpty()  # the stranger: a pty nobody answers Dynamixel on
+    try:
+        tty.setraw(slave)
+        os.symlink(os.ttyname(slave), emu.link_path)
+        clock.now = 1.0
+        assert not bus.service(), "resumed on a device that is not the servo bus"
+        assert bus.port_lost and bus.rejected_count == 1 and bus.port is None
+        assert "does not answer as the servo bus" in bus.last_open_error
+        assert "[1, 2, 3, 4]" in bus.last_open_error
+        assert bus.reopen_count == 0
+        os.unlink(emu.link_path)
+    finally:
+        os.close(master)
+        os.close(slave)
+    emu.reconnect()  # the servo bus is back at its path
+    clock.now = 2.0
+    assert bus.service() and bus.reopen_count == 1 and bus.rejected_count == 1
+    assert all(x.ok for x in bus.read_feedback())
     bus.close()
 
 

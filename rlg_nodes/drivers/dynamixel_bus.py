@@ -210,6 +210,7 @@ class DynamixelBus:
         self.comm: dict[int, ServoComm] = {i: ServoComm() for i in config.servo_ids}
         self.port_lost = False
         self.reopen_count = 0
+        self.rejected_count = 0  # reopened devices that did not answer as this servo bus
         self.last_open_error = ""
         self._last_reopen_try = -math.inf
         self._sync_pos: GroupSyncWrite | None = None
@@ -253,7 +254,14 @@ class DynamixelBus:
         self.port = None
 
     def reopen(self) -> bool:
-        """Close and open again; True when the port is back (servo state is not checked)."""
+        """Close and open again; True when the port is back and answers as this servo bus.
+
+        A lost adapter's device path can be handed to another device (a pseudo-terminal's
+        name is reused by the next one opened): the bus resumes only when a configured servo
+        answers a ping with the AX-18A model number and none answers with another model;
+        otherwise the port is closed again, counted in `rejected_count`, and
+        `last_open_error` says why. (Servo settings are checked by the caller, StartupReport.)
+        """
         self.close()
         self._last_reopen_try = self.clock()
         try:
@@ -261,8 +269,35 @@ class DynamixelBus:
         except BusError:
             self.port_lost = True
             return False
+        why = self._answers_as_servo_bus()
+        if why is not None:
+            self.close()
+            self.port_lost = True
+            self.rejected_count += 1
+            self.last_open_error = why
+            return False
         self.reopen_count += 1
         return True
+
+    def _answers_as_servo_bus(self) -> str | None:
+        """Why the open port is not this servo bus, or None (one ping per configured id)."""
+        answered, wrong = [], {}
+        for i in self.config.servo_ids:
+            model, result, _ = self._call(lambda i=i: self.ph.ping(self.port, i))
+            if result != COMM_SUCCESS:
+                continue
+            if model == t.AX18_MODEL_NUMBER:
+                answered.append(i)
+            else:
+                wrong[i] = model
+        if wrong:
+            return (f"device at {self.config.port} answers as another bus: servo ids "
+                    + ", ".join(f"{i} model {m}" for i, m in wrong.items())
+                    + f" (expected AX-18A, model {t.AX18_MODEL_NUMBER})")
+        if not answered:
+            return (f"device at {self.config.port} does not answer as the servo bus: no ping "
+                    f"reply from ids {list(self.config.servo_ids)}; not resuming on it")
+        return None
 
     def service(self) -> bool:
         """Per cycle upkeep: reopen a lost port, or close and reopen the port while a servo is
