@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import gc
 import math
+import signal
 import sys
 import time
 import traceback
@@ -34,6 +35,7 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from rlg_nodes.node_params import EXECUTOR, all_params
 from rlg_sim.param_table import ParamDef
@@ -207,15 +209,49 @@ def unknown_parameters(node: Node) -> str | None:
     return None
 
 
+class StopRequest:
+    """SIGINT / SIGTERM as a request the spin loop honours between callbacks.
+
+    rclpy's own handlers shut the context down at once, under a callback that is still
+    running: its next publish then fails and the executor logs a FATAL traceback for a clean
+    stop. Here the first signal only sets `requested`; the loop ends after the callback in
+    hand, and the node is destroyed in order. A second signal interrupts whatever runs (a
+    start-up that hangs on a device), as Ctrl-C does by default.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous = {}
+
+    def install(self) -> StopRequest:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """init, build the node, spin; on Ctrl-C / SIGTERM destroy the node and shut down.
+    """init, build the node, spin; on Ctrl-C / SIGTERM (StopRequest) destroy the node and
+    shut down, after the callback in hand.
 
     A node whose construction raises StartupError, or that was given a parameter no node of
     the suite reads (a typo), logs the reason and exits with status 2.
     Nodes that own hardware close it in their destroy_node(). The node's `executor`
     parameter picks the executor; a callback that raises does not stop it (spin_guarded).
     """
-    rclpy.init(args=args)
+    stop = StopRequest().install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     executor: Executor | None = None
     status = 0
@@ -233,7 +269,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         # Everything built so far lives as long as the node: keep it out of the collector's
         # scans, which otherwise stall a 500 Hz loop for milliseconds now and then.
         gc.freeze()
-        spin_guarded(node, executor)
+        if not stop.requested:  # (a signal during start-up: stop without spinning)
+            spin_guarded(node, executor, until=lambda: stop.requested)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
@@ -245,4 +282,5 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return status
