@@ -123,6 +123,21 @@ def servo_range_rad() -> tuple[float, float]:
     return ticks_to_rad(0), ticks_to_rad(TICKS_MAX)
 
 
+#: The largest |zero offset| of a joint's calibration [rad] (servo_bridge's zero_offsets_rad).
+MAX_ZERO_OFFSET_RAD = 2.7
+
+
+def reportable_joint_bound_rad() -> float:
+    """The largest |joint angle| [rad] a calibrated servo can report: half its 300 degree
+    span plus the largest zero offset (joint = direction (servo - offset))."""
+    return max(abs(a) for a in servo_range_rad()) + MAX_ZERO_OFFSET_RAD
+
+
+def reportable_effort_bound_nm(stall_torque_nm: float = STALL_TORQUE_NM) -> float:
+    """The largest |effort| [N m] the present load register encodes (1023 = 100 %)."""
+    return stall_torque_nm
+
+
 def _signed(raw: int, what: str) -> int:
     if not 0 <= raw <= 2047:
         raise ValueError(f"{what} register {raw!r}: expected 0..2047 (10 bits + direction bit)")
