@@ -37,6 +37,10 @@ uses it). ``sim/reset`` (std_srvs/Trigger) starts the
 scenario again (the clock keeps running forward). The scenario (terrain, descent rate, start
 height) and every model parameter come from the parameter file's ``/**`` and ``sim_plant``
 sections, validated as `rlg sim` validates them.
+
+The node only translates: the gear, the start gate, the sample answers and the pty servo
+link are ROS-free parts in rlg_nodes.simulated_gear; this node gives them the wall clock,
+parameters and messages.
 """
 
 from __future__ import annotations
@@ -46,7 +50,6 @@ import sys
 import time
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
@@ -59,21 +62,28 @@ from std_srvs.srv import Trigger
 
 from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.drivers import mpu6050_registers as regs
-from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.latency import LatencyHistogram
+from rlg_nodes.input_checks import stamp_seconds
 from rlg_nodes.node_params import node_params, section_values
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_nodes.sim_imu import SimulatedImu, imu_options_from_config
+from rlg_nodes.sim_imu import imu_options_from_config
+from rlg_nodes.simulated_gear.answers import Hold, SampleAnswers
+from rlg_nodes.simulated_gear.gear import Due, ImuReading, SimulatedGear, joint_limits
+from rlg_nodes.simulated_gear.servo_link import PtyServoLink
+from rlg_nodes.simulated_gear.start_gate import Decision, StartGate
 from rlg_sim.config import SPECS, ConfigError, validate_model_values
 from rlg_sim.param_table import SIM_PLANT_NODE
 from rlg_sim.params import Params, from_flat
-from rlg_sim.plant import JOINT_NAMES, LEGS, Plant
-from rlg_sim.stepper import LandingStepper
+from rlg_sim.plant import JOINT_NAMES, LEGS
 
 #: sim_plant's own parameters (the model's follow them in PARAMS).
 NODE_PARAMS = tuple(SIM_PLANT_NODE.values())
 PARAMS = node_params("sim_plant")
+
+
+def _stamp(t: float) -> Any:
+    """builtin_interfaces/Time of sim time t [s]."""
+    return Time(nanoseconds=int(round(t * 1e9))).to_msg()
 
 
 class SimPlant(Node):
@@ -82,39 +92,43 @@ class SimPlant(Node):
         self.warn = ThrottledLog(self.get_logger())
         if self.get_parameter("use_sim_time").value:
             raise StartupError("sim_plant is the clock source: run it without use_sim_time")
-        self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
-        flat = {(sec, key): self.p[key] for (sec, key) in SPECS}
+        self.p = p = declare_parameters(self, PARAMS, on_change=self._on_change)
+        flat = {(sec, key): p[key] for (sec, key) in SPECS}
         try:
             self.params: Params = from_flat(validate_model_values(flat))
         except ConfigError as exc:
             raise StartupError(str(exc)) from exc
         # The IMU and the servos are imu_node's and servo_bridge's, as the file sets them up
         # (the same reading as rlg sim's and the drivers').
-        config = self.p["config_file"] or None
+        config = p["config_file"] or None
         try:
-            self.imu_options = imu_options_from_config(config)
-            self.servo_cal = ax.JointMap.from_parameters(
-                JOINT_NAMES, section_values(config, "servo_bridge"))
+            imu_options = imu_options_from_config(config)
+            servo_cal = ax.JointMap.from_parameters(JOINT_NAMES,
+                                                    section_values(config, "servo_bridge"))
         except (OSError, ConfigError, ValueError) as exc:
-            raise StartupError(f"config_file {self.p['config_file']!r}: {exc}") from exc
-        # topics mode: the joints where servo_bridge would clamp them, zero in the middle
-        self.joint_map = ax.JointMap([
-            ax.JointCalibration(c.name, i + 1, zero_offset_rad=-0.5 * (c.lower_rad + c.upper_rad),
-                                lower_rad=c.lower_rad, upper_rad=c.upper_rad)
-            for i, c in enumerate(self.servo_cal.joints)])
-        self.imu_rate_hz = float(self.p["imu_rate_hz"] or self.imu_options.get("rate_hz", 200.0))
-        self.imu_options.pop("rate_hz", None)
-        ratio = self.p["joint_states_rate_hz"] / self.imu_rate_hz
-        if self.p["lockstep"] and abs(ratio - round(ratio)) > 1e-9:
+            raise StartupError(f"config_file {p['config_file']!r}: {exc}") from exc
+        self.imu_rate_hz = float(p["imu_rate_hz"] or imu_options.pop("rate_hz", 200.0))
+        imu_options.pop("rate_hz", None)
+        ratio = p["joint_states_rate_hz"] / self.imu_rate_hz
+        if p["lockstep"] and abs(ratio - round(ratio)) > 1e-9:
             # a controller waiting for the detector waits for joint_states at the sample's time
             raise StartupError(f"lockstep: joint_states_rate_hz = "
-                               f"{self.p['joint_states_rate_hz']:g} Hz must be a multiple of "
+                               f"{p['joint_states_rate_hz']:g} Hz must be a multiple of "
                                f"the IMU rate {self.imu_rate_hz:g} Hz (joint_states at every "
                                "IMU sample time)")
 
-        self.bus = None
-        if self.p["servo_interface"] == "pty":
-            self._open_servo_bus()
+        self.servo_link = None
+        if p["servo_interface"] == "pty":
+            self.servo_link = PtyServoLink(servo_cal, p["servo_link_path"])
+            self.get_logger().info(self.servo_link.open())
+        self.gear = SimulatedGear(
+            self.params, imu_options=imu_options, imu_rate_hz=self.imu_rate_hz,
+            imu_seed=p["imu_seed"], joint_map=joint_limits(servo_cal),
+            command_timeout_s=p["command_timeout_s"],
+            joint_states_rate_hz=p["joint_states_rate_hz"], truth_rate_hz=p["truth_rate_hz"],
+            servo_link=self.servo_link)
+        self.gear.warm_up()
+
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_js = self.create_publisher(JointState, "joint_states", 10)
         self.pub_imu_raw = self.create_publisher(Imu, "imu/data_raw", qos_profile_sensor_data)
@@ -128,20 +142,16 @@ class SimPlant(Node):
         self.pub_slip = self.create_publisher(Float64MultiArray, "sim/slip", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.sub_cmd = None
-        if self.bus is None:
+        if self.servo_link is None:
             self.sub_cmd = self.create_subscription(
                 JointState, "joint_commands", self._on_command,
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.create_service(Trigger, "sim/reset", self._on_reset)
         self.create_service(Trigger, "sim/start", self._on_start)
-        self.running = bool(self.p["autostart"]) and self.p["autostart_wait_s"] == 0.0
-        self._start_asked: float | None = None
-        # autostart after a wait: when to give up waiting, and when to look next
-        self._autostart_by = (time.monotonic() + self.p["autostart_wait_s"]
-                              if self.p["autostart"] and not self.running else None)
-        self._next_look = 0.0
 
-        self.t = 0.0  # sim time [s]; /clock never goes back, so resets keep counting
+        self.gate = StartGate(p["autostart"], p["autostart_wait_s"], p["start_match_timeout_s"],
+                              time.monotonic())
+        self.answers = SampleAnswers(lockstep=p["lockstep"])
         self._next_clock = 0.0
         self._imu_msgs = ImuMessages()
         self._imu_msgs.set_covariances(*noise_variances(
@@ -153,55 +163,16 @@ class SimPlant(Node):
         self._contact = [WrenchStamped() for _ in LEGS]
         for msg, leg in zip(self._contact, LEGS, strict=True):
             msg.header.frame_id = f"{leg}_foot_ground"
-        self.reset_scenario()
         self._wall0 = time.monotonic()
-        self._imu_wall: dict[tuple[int, int], float] = {}
-        self.latency = LatencyHistogram()  # loop latency, wall seconds
-        self.commands_received = 0
-        self.commands_matched = 0  # commands that carry the stamp of one of our IMU samples
-        self._awaiting: tuple[int, int] | None = None  # lockstep: the sample being answered
-        self._await_since = 0.0
-        self._answering = False  # lockstep: the controller answers samples (until a timeout)
-        self.lockstep_timeouts = 0
-        self.imu_published = 0
-        self._imu_before_answers = 0
-        self._steps = 0
-        self._warm_up()
-        self._steps = 0
-        rtf = self.p["real_time_factor"]
-        self.steps_per_tick = self.p["steps_per_tick"] or max(
+        self.steps_per_tick = p["steps_per_tick"] or max(
             1, round(self.params.control_rate_hz / self.imu_rate_hz))
-        self.timer = self.create_timer(self._tick_period(rtf), self._tick)
+        self.timer = self.create_timer(self._tick_period(p["real_time_factor"]), self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
 
-    # -- set-up ---------------------------------------------------------------------------
-    def _open_servo_bus(self) -> None:
-        """The simulated servos as AX-18As on a pty: servo_bridge drives them unchanged."""
-        from rlg_nodes.emulators.ax18 import ServoBusEmulator
-
-        ids = self.servo_cal.servo_ids
-        self.bus = ServoBusEmulator(ids, return_delay_us=0, link_path=self.p["servo_link_path"],
-                                    clock="stepped")
-        self.bus.use_external_motion(True)
-        self.bus.start()
-        self.get_logger().info(f"simulated servos on {self.bus.port} ({self.bus.device})")
-
-    def _sync_servo_bus(self, positions: list[float]) -> None:
-        """Plant -> present state of each emulated servo; goals -> the plant's targets."""
-        s = self.plant.state
-        for j, cal in enumerate(self.servo_cal.joints):
-            d = cal.direction
-            self.bus.set_present_state(cal.servo_id, positions[j] / d + cal.zero_offset_rad,
-                                       float(s.qd.reshape(4)[j]) / d,
-                                       float(s.tau.reshape(4)[j]) / d)
-            cmd = self.bus.command(cal.servo_id)
-            if cmd.torque_enabled:  # a relaxed servo keeps its last goal (no limp model)
-                self._bus_targets[j] = cal.clamp(d * (cmd.goal_rad - cal.zero_offset_rad))
-
     def destroy_node(self) -> None:
-        if self.bus is not None:
-            self.bus.close()
-            self.bus = None
+        if self.servo_link is not None:
+            self.servo_link.close()
+            self.servo_link = None
         super().destroy_node()
 
     def _on_change(self, update: dict[str, Any]) -> str | None:
@@ -213,78 +184,19 @@ class SimPlant(Node):
             self.timer = self.create_timer(self._tick_period(update["real_time_factor"]),
                                            self._tick)
         if "command_timeout_s" in update:
-            self.sup.config.command_timeout_s = float(update["command_timeout_s"])
+            self.gear.set_command_timeout(float(update["command_timeout_s"]))
         return None
 
     def _tick_period(self, rtf: float) -> float:
         period = self.params.control_dt * self.steps_per_tick
         return period / rtf if rtf > 0 else 1e-5
 
-    def _warm_up(self) -> None:
-        """One control period and one IMU sample, unpublished, then the scenario afresh.
-
-        The first call of each compiled kernel loads it (about 0.1 s): paid here, at start-up,
-        rather than in the first tick of the landing.
-        """
-        self._step(publish=False)
-        force, rate = self.plant.imu_motion()
-        self.imu.step(1e-3, force[0], rate[0])
-        self.t = 0.0
-        self.reset_scenario()
-
-    def reset_scenario(self) -> None:
-        """The gear at its start height in the descent posture, descending; clock unchanged."""
-        plant = Plant(self.params)
-        s = plant.state
-        if self.bus is not None:
-            # Real servos rest on their 0.29 degree grid, and servo_bridge holds the grid
-            # position it reads at start-up: start there, or that first goal is a torque step.
-            for j, cal in enumerate(self.servo_cal.joints):
-                servo = ax.ticks_to_rad(ax.rad_to_ticks(s.q.reshape(4)[j] / cal.direction
-                                                        + cal.zero_offset_rad))
-                s.q.reshape(4)[j] = cal.direction * (servo - cal.zero_offset_rad)
-        # The loop of `rlg sim`, its controller half (detector, level law) in other nodes:
-        # this node advances it with the commanded references.
-        self.stepper = LandingStepper(self.params, plant=plant)
-        self.q_posture = self.stepper.q_posture
-        self._bus_targets = list(self.q_posture.reshape(4))
-        self.t0 = self.t
-        self.imu = SimulatedImu(seed=self.p["imu_seed"], **self.imu_options)
-        self._next_imu = self.t
-        self._next_js = self.t
-        self._next_truth = self.t
-        self.sup = Supervisor(self.joint_map, SafetyConfig(
-            command_timeout_s=self.p["command_timeout_s"], tracking_timeout_s=1e9))
-        self.sup.update(list(s.q.reshape(4)), [[] for _ in JOINT_NAMES], self.t)
-        self.sup.set_torque(True, self.t)
-        if self.bus is not None:
-            self._sync_servo_bus(list(s.q.reshape(4)))
-
     @property
-    def plant(self) -> Plant:
-        """The simulated gear (the stepper's plant)."""
-        return self.stepper.plant
+    def t(self) -> float:
+        """Sim time [s] (it never goes back: a reset scenario starts at gear.t0)."""
+        return self.gear.t
 
-    # -- callbacks ------------------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
-        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        sent = self._imu_wall.get(key)
-        if key == self._awaiting:
-            self._awaiting = None
-        if sent is not None:  # built on one of our IMU samples: loop latency, wall clock
-            self.latency.add(time.monotonic() - sent)
-            if self.commands_matched == 0:  # the controller answers samples from here on
-                self._imu_before_answers = self.imu_published - 1
-            self.commands_matched += 1
-            self._answering = True
-        self.commands_received += 1
-        outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
-                                   self.t)
-        if not outcome.accepted:
-            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}")
-        elif outcome.clamped:
-            self.warn.warning("clamped", f"joint_commands clamped: {outcome.clamped}")
-
+    # -- starting -------------------------------------------------------------------------
     def _unmatched(self) -> list[str]:
         """Endpoints the graph shows on our topics that DDS has not matched to ours yet.
 
@@ -312,44 +224,40 @@ class SimPlant(Node):
             missing.append(f"no publisher of {self.sub_cmd.topic_name}")
         return missing + self._unmatched()
 
-    def _autostart_when_observed(self) -> None:
-        now = time.monotonic()
-        if now < self._next_look:
-            return
-        self._next_look = now + 0.05  # graph queries are not free: 20 looks a second
-        missing = self._observed()
-        if missing and now < self._autostart_by:
-            return
-        if missing:
-            self.get_logger().warning(f"starting after autostart_wait_s = "
-                                      f"{self.p['autostart_wait_s']:g} s without: "
-                                      + "; ".join(missing))
-        else:
-            self.get_logger().info("detector and controller connected: starting")
-        self._autostart_by = None
-        self.running = True
+    def _log(self, decision: Decision) -> None:
+        if decision.warning:
+            self.get_logger().warning(decision.warning)
+        elif decision.started:
+            self.get_logger().info(decision.message)
+
+    @property
+    def running(self) -> bool:
+        """Whether the landing has started (the clock runs)."""
+        return self.gate.running
+
+    # -- callbacks ------------------------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        stamp = msg.header.stamp
+        self.answers.command_received((stamp.sec, stamp.nanosec), time.monotonic())
+        stale = self.gear.stamp_refused
+        outcome = self.gear.command(msg.name, msg.position, msg.velocity,
+                                    stamp_seconds(stamp.sec, stamp.nanosec))
+        if not outcome.accepted:  # throttled per reason: the stamp's, or the command's
+            key = "refused_stamp" if self.gear.stamp_refused > stale else "refused"
+            self.warn.warning(key, f"joint_commands refused: {outcome.reason}")
+        elif outcome.clamped:
+            self.warn.warning("clamped", f"joint_commands clamped: {outcome.clamped}")
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        if self.running:
-            response.success, response.message = True, "already running"
-            return response
-        now = time.monotonic()
-        self._start_asked = self._start_asked if self._start_asked is not None else now
-        unmatched = self._unmatched()
-        if unmatched and now - self._start_asked < self.p["start_match_timeout_s"]:
-            response.success = False
-            response.message = "discovery still running, ask again: " + "; ".join(unmatched)
-            return response
-        if unmatched:
-            self.get_logger().warning("starting with endpoints still unmatched after "
-                                      f"{self.p['start_match_timeout_s']:g} s: "
-                                      + "; ".join(unmatched))
-        self.running = True
-        response.success, response.message = True, "started"
+        was_running = self.gate.running
+        decision = self.gate.ask(time.monotonic(), [] if was_running else self._unmatched())
+        if not was_running:
+            self._log(decision)
+        response.success, response.message = decision.started, decision.message
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        self.reset_scenario()
+        self.gear.reset()
         response.success = True
         response.message = f"scenario restarted at sim time {self.t:.3f} s"
         return response
@@ -357,11 +265,14 @@ class SimPlant(Node):
     # -- the loop -------------------------------------------------------------------------
     def _tick(self) -> None:
         """One wall-timer tick: `steps_per_tick` control periods, then /clock."""
-        if not self.running:
-            if self.bus is not None:  # the bridge must see the real posture before the start
-                self._sync_servo_bus(list(self.plant.state.q.reshape(4)))
-            if self._autostart_by is not None:
-                self._autostart_when_observed()
+        if not self.gate.running:
+            if self.servo_link is not None:  # the bridge must see the posture before the start
+                self.gear.sync_servo_link()
+            now = time.monotonic()
+            if self.gate.wants_look(now):
+                decision = self.gate.look(now, self._observed())
+                if decision.started:
+                    self._log(decision)
             return
         stepped = False
         for _ in range(self.steps_per_tick):
@@ -370,136 +281,80 @@ class SimPlant(Node):
             stepped = True
         if stepped and self.t + 1e-9 >= self._next_clock:
             self._next_clock = self.t + 1.0 / self.p["clock_rate_hz"] - 1e-9
-            self.pub_clock.publish(Clock(clock=Time(nanoseconds=int(round(self.t * 1e9)))
-                                         .to_msg()))
+            self.pub_clock.publish(Clock(clock=_stamp(self.t)))
 
-    def _step(self, publish: bool = True) -> bool:
-        """One control period of the plant; False when lockstep holds the clock."""
-        if self._awaiting is not None:  # lockstep: hold the clock for the answer
-            if time.monotonic() - self._await_since < self.p["lockstep_timeout_s"]:
-                return False
-            self._awaiting = None
-            self._answering = False
-            self.lockstep_timeouts += 1
+    def _step(self) -> bool:
+        """One control period of the gear, published; False when lockstep holds the clock."""
+        hold = self.answers.hold(time.monotonic(), self.p["lockstep_timeout_s"])
+        if hold is Hold.WAIT:
+            return False
+        if hold is Hold.TIMED_OUT:
             self.warn.warning("lockstep", f"no joint_commands for the IMU sample within "
                               f"lockstep_timeout_s = {self.p['lockstep_timeout_s']:g} s: "
                               "running on until the controller answers again")
-        s = self.plant.state
-        # Servo targets (held at the present position by the watchdog when commands stop).
-        if self.bus is not None:
-            q_ref = np.array(self._bus_targets).reshape(1, 2, 2)
-        else:
-            q_ref = np.array([tg.position_rad if tg is not None else q0 for tg, q0 in
-                              zip(self.sup.targets, self.q_posture.reshape(4), strict=True)])
-            q_ref = q_ref.reshape(1, 2, 2)
-        self.stepper.advance(q_ref)
-        self.t += self.params.control_dt
-        self._steps += 1
-        stamp = Time(nanoseconds=int(round(self.t * 1e9))).to_msg()
-        positions = list(s.q.reshape(4))
-        self.sup.update(positions, [[] for _ in JOINT_NAMES], self.t)
-        if self.bus is not None:
-            self._sync_servo_bus(positions)
-        if not publish:
-            return True
-        if self.t + 1e-9 >= self._next_imu:
-            self._next_imu += 1.0 / self.imu_rate_hz
-            self._publish_imu(stamp)
-        if self.t + 1e-9 >= self._next_js:
-            self._next_js += 1.0 / self.p["joint_states_rate_hz"]
-            self._publish_states(stamp, positions)
-        if self.t + 1e-9 >= self._next_truth:
-            self._next_truth += 1.0 / self.p["truth_rate_hz"]
+        due: Due = self.gear.step()
+        stamp = _stamp(self.t)
+        if due.imu is not None:
+            self._publish_imu(stamp, due.imu)
+        if due.joint_states:
+            self._publish_states(stamp)
+        if due.truth:
             self._publish_truth(stamp)
         return True
 
-    def _publish_imu(self, stamp: Any) -> None:
-        force, rate = self.plant.imu_motion()
-        sample, roll, pitch = self.imu.step(self.t - self.t0 + 1e-3, force[0], rate[0])
-        if sample is None:
-            return
-        self._imu_msgs.fill(stamp, self.p["imu_frame_id"], sample.accel, sample.gyro, roll,
-                            pitch, self.imu.filter.orientation_covariance())
-        self._imu_wall[(stamp.sec, stamp.nanosec)] = time.monotonic()
-        self.imu_published += 1
-        if self.p["lockstep"] and self._answering:
-            self._awaiting = (stamp.sec, stamp.nanosec)
-            self._await_since = time.monotonic()
-        if len(self._imu_wall) > 2000:
-            self._imu_wall.pop(next(iter(self._imu_wall)))
+    def _publish_imu(self, stamp: Any, imu: ImuReading) -> None:
+        self._imu_msgs.fill(stamp, self.p["imu_frame_id"], imu.sample.accel, imu.sample.gyro,
+                            imu.roll, imu.pitch, self.gear.imu.filter.orientation_covariance())
+        self.answers.sample_published((stamp.sec, stamp.nanosec), time.monotonic())
         self.pub_imu_raw.publish(self._imu_msgs.raw)
         self.pub_imu.publish(self._imu_msgs.data)
-        self.pub_roll_est.publish(Float64(data=roll))
-        self.pub_pitch_est.publish(Float64(data=pitch))
+        self.pub_roll_est.publish(Float64(data=imu.roll))
+        self.pub_pitch_est.publish(Float64(data=imu.pitch))
 
-    def _publish_states(self, stamp: Any, positions: list[float]) -> None:
-        if self.bus is not None:
-            return  # servo_bridge publishes joint_states from the emulated servos
-        s = self.plant.state
+    def _publish_states(self, stamp: Any) -> None:
         js = self._js
         js.header.stamp = stamp
-        # What the servos report: position on the tick grid, effort via the load register.
-        js.position = [round(q / ax.RAD_PER_TICK) * ax.RAD_PER_TICK for q in positions]
-        js.velocity = [float(v) for v in s.qd.reshape(4)]
-        js.effort = [ax.load_to_nm(ax.nm_to_load(float(tq))) for tq in s.tau.reshape(4)]
+        js.position, js.velocity, js.effort = self.gear.reported_joints()
         self.pub_js.publish(js)
 
     def _publish_truth(self, stamp: Any) -> None:
         """What only a simulator knows: true roll, base pose, foot forces, slip."""
-        s = self.plant.state
-        self.pub_roll.publish(Float64(data=float(s.roll[0])))
+        truth = self.gear.truth()
+        self.pub_roll.publish(Float64(data=truth.roll))
         pose = self._pose
         pose.header.stamp = stamp
-        pose.pose.position.y = -float(s.pos[0].real)  # planar x (right) is -y (left)
-        pose.pose.position.z = float(s.pos[0].imag)
-        half = 0.5 * float(s.roll[0])
+        pose.pose.position.y, pose.pose.position.z = truth.y_left, truth.z_up
+        half = 0.5 * truth.roll
         pose.pose.orientation.x, pose.pose.orientation.w = math.sin(half), math.cos(half)
         self.pub_pose.publish(pose)
         for i, (msg, pub) in enumerate(zip(self._contact, self.pub_contact, strict=True)):
             msg.header.stamp = stamp
-            msg.wrench.force.x = float(s.friction[0, i])
-            msg.wrench.force.z = float(s.normal[0, i])
+            msg.wrench.force.x = truth.friction[i]
+            msg.wrench.force.z = truth.normal[i]
             pub.publish(msg)
-        self.pub_slip.publish(Float64MultiArray(data=[
-            *(float(v) for v in s.contact.net_slip()[0]),
-            *(float(v) for v in s.contact.slip_path[0])]))
-
-    def _unanswered(self) -> int:
-        if self.commands_matched == 0:
-            return 0
-        return max(self.imu_published - self._imu_before_answers - self.commands_matched, 0)
-
-    def _latency_stats(self) -> list[tuple[str, str]]:
-        """IMU sample published -> joint_commands built on it received, wall seconds."""
-        lat = self.latency
-        if not lat.count:
-            return []
-        return [("loop_latency_samples", str(lat.count)),
-                ("loop_latency_median_s", f"{lat.quantile(0.5):.6f}"),
-                ("loop_latency_p99_s", f"{lat.quantile(0.99):.6f}"),
-                ("loop_latency_max_s", f"{lat.max_s:.6f}")]
+        self.pub_slip.publish(Float64MultiArray(data=[*truth.net_slip, *truth.slip_path]))
 
     def _publish_diagnostics(self) -> None:
         wall = time.monotonic() - self._wall0
+        gear, answers = self.gear, self.answers
         st = DiagnosticStatus(level=DiagnosticStatus.OK, name="sim_plant",
                               message="simulating", hardware_id="sim_plant")
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ("sim_time_s", f"{self.t:.3f}"),
-            ("scenario_time_s", f"{self.t - self.t0:.3f}"),
-            ("achieved_real_time_factor", f"{self.t / wall:.3f}" if wall > 0 else "n/a"),
-            ("control_steps", self._steps),
-            ("commands_refused", self.sup.refused),
-            ("commands_received", self.commands_received),
-            ("commands_matched", self.commands_matched),
-            ("lockstep_timeouts", self.lockstep_timeouts),
-            ("imu_published", self.imu_published),
-            # samples since the controller began answering them that no command came back
-            # for (the newest may still be in flight): missed control periods
-            ("imu_unanswered", self._unanswered()),
-            *self._latency_stats(),
-            ("watchdog_holding", self.sup.watchdog_tripped))]
+            ("sim_time_s", f"{gear.t:.3f}"),
+            ("scenario_time_s", f"{gear.t - gear.t0:.3f}"),
+            ("achieved_real_time_factor", f"{gear.t / wall:.3f}" if wall > 0 else "n/a"),
+            ("control_steps", gear.steps),
+            ("commands_refused", gear.sup.refused + gear.stamp_refused),
+            ("commands_refused_stamp", gear.stamp_refused),
+            ("commands_received", answers.received),
+            ("commands_matched", answers.matched),
+            ("lockstep_timeouts", answers.timeouts),
+            ("imu_published", answers.published),
+            ("imu_unanswered", answers.unanswered()),
+            *answers.latency_stats(),
+            ("watchdog_holding", gear.sup.watchdog_tripped))]
         msg = DiagnosticArray(status=[st])
-        msg.header.stamp = Time(nanoseconds=int(round(self.t * 1e9))).to_msg()
+        msg.header.stamp = _stamp(gear.t)
         self.pub_diag.publish(msg)
 
 
@@ -509,4 +364,3 @@ def main(args: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
-

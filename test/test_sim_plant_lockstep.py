@@ -39,7 +39,7 @@ def lockstep(ros_env, monkeypatch):
     ctl = SimpleNamespace(answering=True, samples=[])
     pub = peer.create_publisher(JointState, "joint_commands",
                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-    q = [float(v) for v in plant.q_posture.reshape(4)]
+    q = [float(v) for v in plant.gear.q_posture.reshape(4)]
 
     def on_imu(msg: Imu) -> None:
         ctl.samples.append(msg.header.stamp)
@@ -63,31 +63,33 @@ def lockstep(ros_env, monkeypatch):
     rclpy.shutdown(context=ctx)
 
 
+def _falls_silent(plant, ctl, spin_until, executor) -> float:
+    """The controller stops answering: the clock holds at the unanswered sample; its time."""
+    ctl.answering = False
+    n = len(ctl.samples)
+    spin_until(lambda: len(ctl.samples) > n, "a sample that goes unanswered")
+    held = plant.t
+    for _ in range(200):
+        executor.spin_once(timeout_sec=0.001)
+    assert plant.t == held
+    return held
+
+
 def test_lockstep_holds_for_each_answer_and_runs_on_after_a_timeout(lockstep):
     plant, ctl, wall, spin_until, executor = lockstep
     # Answered: the clock moves on sample after sample (its wall clock never moves).
-    spin_until(lambda: plant.commands_matched > 20, "20 samples answered")
-    assert plant.lockstep_timeouts == 0
+    spin_until(lambda: plant.answers.matched > 20, "20 samples answered")
+    assert plant.answers.timeouts == 0
     # Silent: the clock holds at the sample waiting for its answer.
-    ctl.answering = False
-    n = len(ctl.samples)
-    spin_until(lambda: len(ctl.samples) > n, "a sample that goes unanswered")
-    held = plant.t
-    for _ in range(200):
-        executor.spin_once(timeout_sec=0.001)
-    assert plant.t == held and plant.lockstep_timeouts == 0
+    held = _falls_silent(plant, ctl, spin_until, executor)
+    assert plant.answers.timeouts == 0
     # Past lockstep_timeout_s the clock goes on, and does not wait for every later sample.
     wall.t += 2.01
     spin_until(lambda: plant.t > held + 0.5, "0.5 s of sim time after the timeout")
-    assert plant.lockstep_timeouts == 1
+    assert plant.answers.timeouts == 1
     # Answers again: lockstep again.
     ctl.answering = True
-    m = plant.commands_matched
-    spin_until(lambda: plant.commands_matched > m + 20, "20 more samples answered")
-    ctl.answering = False
-    n = len(ctl.samples)
-    spin_until(lambda: len(ctl.samples) > n, "a sample that goes unanswered")
-    held = plant.t
-    for _ in range(200):
-        executor.spin_once(timeout_sec=0.001)
-    assert plant.t == held and plant.lockstep_timeouts == 1
+    m = plant.answers.matched
+    spin_until(lambda: plant.answers.matched > m + 20, "20 more samples answered")
+    _falls_silent(plant, ctl, spin_until, executor)
+    assert plant.answers.timeouts == 1

@@ -9,6 +9,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from rlg_nodes.sim_plant import NODE_PARAMS, SimPlant
@@ -70,16 +71,18 @@ def test_command_timeout_takes_effect_when_set(plant):
     pub = peer.create_publisher(JointState, "joint_commands",
                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
     spin_until(lambda: pub.get_subscription_count() > 0, "joint_commands matched")
-    q = [float(v) for v in node.plant.state.q.reshape(4)]
-    n = node.commands_received
-    pub.publish(JointState(name=list(JOINT_NAMES), position=q))
-    spin_until(lambda: node.commands_received > n, "the command taken")
+    q = [float(v) for v in node.gear.plant.state.q.reshape(4)]
+    n = node.answers.received
+    command = JointState(name=list(JOINT_NAMES), position=q)
+    command.header.stamp = Time(nanoseconds=round(node.t * 1e9)).to_msg()  # fresh
+    pub.publish(command)
+    spin_until(lambda: node.answers.received > n, "the command taken")
     sent = node.t
     # Held beyond the old 0.5 s, tripped after the new 2 s (sim time).
     spin_until(lambda: node.t > sent + 1.5, "1.5 s of sim time")
-    assert not node.sup.watchdog_tripped
+    assert not node.gear.sup.watchdog_tripped
     spin_until(lambda: node.t > sent + 2.1, "2.1 s of sim time")
-    assert node.sup.watchdog_tripped
+    assert node.gear.sup.watchdog_tripped
 
 
 def test_every_other_parameter_is_read_only(plant):
@@ -114,7 +117,7 @@ def test_the_imu_and_servos_are_built_from_the_files_sections(ros_env, monkeypat
         node = SimPlant(context=ctx, parameter_overrides=[
             rclpy.parameter.Parameter("config_file", value=str(path)),
             rclpy.parameter.Parameter("autostart", value=False)])
-        assert node.imu.driver.accel_range_g == 16 and node.imu_rate_hz == 100.0
+        assert node.gear.imu.driver.accel_range_g == 16 and node.imu_rate_hz == 100.0
         # the servos are servo_bridge's, as the same file calibrates them
         assert [c.lower_rad for c in node.joint_map.joints] == [1.3, -2.5, 1.3, -2.5]
         assert node.servo_cal.servo_ids == [5, 6, 7, 8]
@@ -122,7 +125,7 @@ def test_the_imu_and_servos_are_built_from_the_files_sections(ros_env, monkeypat
         node.destroy_node()
         default = SimPlant(context=ctx, parameter_overrides=[
             rclpy.parameter.Parameter("autostart", value=False)])
-        assert default.imu.driver.accel_range_g == 8 and default.imu_rate_hz == 200.0
+        assert default.gear.imu.driver.accel_range_g == 8 and default.imu_rate_hz == 200.0
         assert [c.lower_rad for c in default.joint_map.joints] == [1.2, -2.6, 1.2, -2.6]
         default.destroy_node()
         with pytest.raises(Exception, match="config_file"):
