@@ -88,6 +88,10 @@ touchdown_detector:
     baseline_tau_s: 0.2
     max_sample_gap_s: 0.1      # a longer gap in joint_states counts as this long
     diagnostics_period_s: 1.0
+    effort_limit_nm: 1.76      # servo_bridge's stall_torque_nm: the load register's full scale
+    # CHOICE: a stamp more than 1 s ahead of the node's clock is refused (a clock offset
+    # between machines, or a sim clock behind its samples, stays well under it).
+    max_stamp_lead_s: 1.0
 
 level_controller:
   ros__parameters:
@@ -105,6 +109,13 @@ level_controller:
     # detector's touchdown/state has caught up with it, waiting at most detector_timeout_s.
     wait_for_detector: false
     detector_timeout_s: 2.0
+    # CHOICE: the detector answers every joint_states; 0.1 s of joint_states (20 samples)
+    # without its touchdown/state means it is gone, and the controller detects touchdown
+    # itself with the same rule (touchdown.* above) rather than never levelling.
+    detector_silence_s: 0.1
+    # CHOICE: a stamp more than 1 s ahead of the node's clock is refused (a clock offset
+    # between machines, or a sim clock behind its samples, stays well under it).
+    max_stamp_lead_s: 1.0
 
 sim_plant:
   ros__parameters:
@@ -306,6 +317,9 @@ servo_bridge:
     fault_action: relax
     torque_on_start: true
     diagnostics_rate_hz: 2.0
+    # CHOICE: a joint_commands stamp more than 1 s ahead of the node's clock is refused (a clock offset
+    # between machines, or a sim clock behind its samples, stays well under it).
+    max_stamp_lead_s: 1.0
 
 bag_recorder:
   ros__parameters:

@@ -8,6 +8,12 @@ anti-windup) and publishes ``joint_commands`` (sensor_msgs/JointState positions,
 ``trigger: imu`` (the default) one for each imu/data sample, carrying that sample's stamp, and
 at ``rate_hz`` from a timer while no samples arrive; with ``trigger: timer`` at ``rate_hz``.
 ``level_controller/enable`` (std_srvs/SetBool) forces it on or off.
+The detector's ``touchdown/state`` (one verdict per joint_states it took) is its heartbeat:
+when it falls ``detector_silence_s`` behind ``joint_states`` (or a wait_for_detector wait
+times out), the detector counts as lost, the diagnostics say so at ERROR, and the controller
+engages on its own copy of the detector's load rule (rlg_sim.touchdown.TouchdownDetector
+on the same touchdown.* thresholds, fed all along from joint_states), so a gear whose
+detector died before touchdown still levels.
 ``level_controller.law`` picks the law as in `rlg sim`: ``pi`` (eq. 25) or ``pi_rate_load``,
 which also takes the gyro's roll rate from imu/data and subscribes ``joint_states`` for the
 hip efforts (rlg_sim.controllers.LevelController, the same code).
@@ -15,7 +21,10 @@ hip efforts (rlg_sim.controllers.LevelController, the same code).
 height change, foot targets, active and clamped (output pinned or a foot target pulled inside
 the reach) for plotting; ``diagnostics`` says why it is not commanding.
 A stale or missing IMU (older than ``imu_timeout_s``) stops the commands: nothing is built on
-old data. Gains and rate can be changed while running; bad values are refused.
+old data. A sample stamped before the last one taken, or more than ``max_stamp_lead_s`` ahead
+of the node's clock, is refused (so one far-future stamp cannot lock out the valid samples
+after it); so is a touchdown/state or joint_states stamped that far ahead. Gains and rate
+can be changed while running; bad values are refused.
 """
 
 from __future__ import annotations
@@ -34,13 +43,15 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool
 
+from rlg_nodes.input_checks import Refusal, StampGate, joint_index, stamp_seconds
 from rlg_nodes.node_params import node_params
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
 from rlg_nodes.touchdown_detector import STATE_LABELS as DETECTOR_LABELS
 from rlg_sim.controllers import LevelController
-from rlg_sim.params import LegParams, LevelParams
+from rlg_sim.params import LegParams, LevelParams, TouchdownParams
 from rlg_sim.plant import JOINT_NAMES
+from rlg_sim.touchdown import TouchdownDetector
 
 #: The joints whose efforts the pi_rate_load law balances (left, right).
 HIPS = ("left_hip", "right_hip")
@@ -80,6 +91,10 @@ class LevelControllerNode(Node):
         self.hip_effort: np.ndarray | None = None  # (1, 2) left, right hip [N m]
         self.roll_time: float | None = None
         self.roll_stamp: float | None = None
+        lead = p["max_stamp_lead_s"]
+        # imu/data: not before the last sample taken; the others: not from the future
+        self.imu_stamps = StampGate(lead, order="not_before")
+        self.other_stamps = StampGate(lead, order=None)
         self.roll_header_stamp = None
         self.missed_periods = 0
         self._next_state = -math.inf
@@ -97,18 +112,26 @@ class LevelControllerNode(Node):
         self._pending_since: float | None = None
         self.detector_waits = 0
         self.detector_timeouts = 0
+        # the detector's heartbeat, and the fallback on its load rule while it is lost
+        self._first_js_stamp: float | None = None
+        self._detector_lost = False  # a wait for it timed out (until it answers again)
+        self.fallback = TouchdownDetector(self._touchdown_params(p), batch=1)
+        self.fallback.update(np.zeros((1, 2, 2)), 0.0)  # loads the kernel now
+        self.fallback.rearm()
+        self.fallback_engaged = False
 
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", 10)
         self.pub_state = self.create_publisher(Float64MultiArray, "level_controller/state", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_subscription(Imu, "imu/data", self._on_imu, qos_profile_sensor_data)
         self.create_subscription(Bool, "touchdown", self._on_touchdown, LATCHED_QOS)
-        if p["level_controller.law"] == "pi_rate_load":  # the load term reads the hips
-            self.create_subscription(JointState, "joint_states", self._on_joint_states,
-                                     qos_profile_sensor_data)
+        # joint_states: the hips' loads (pi_rate_load) and the fallback detector's input;
+        # touchdown/state: the detector's verdicts, and its heartbeat
+        self.create_subscription(JointState, "joint_states", self._on_joint_states,
+                                 qos_profile_sensor_data)
+        self.create_subscription(Float64MultiArray, "touchdown/state",
+                                 self._on_detector_state, STATE_QOS)
         if p["wait_for_detector"]:
-            self.create_subscription(Float64MultiArray, "touchdown/state",
-                                     self._on_detector_state, STATE_QOS)
             # wall clock: in lockstep the sim clock stands still while we wait
             self.create_timer(0.01, self._check_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_service(SetBool, "level_controller/enable", self._on_enable)
@@ -129,21 +152,40 @@ class LevelControllerNode(Node):
                            load_gain=p["level_controller.load_gain_m_per_nm"],
                            load_filter_s=p["level_controller.load_filter_s"])
 
+    @staticmethod
+    def _touchdown_params(p: dict[str, Any]) -> TouchdownParams:
+        return TouchdownParams(p["touchdown.effort_threshold_nm"],
+                               p["touchdown.effort_release_nm"], p["touchdown.debounce_s"])
+
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def detector_lag(self) -> float:
+        """How far [s] the detector's newest verdict is behind the newest joint_states (the
+        first joint_states when it has given none); 0 before any joint_states."""
+        if self.js_stamp is None:
+            return 0.0
+        since = self.detector_stamp if self.detector_stamp is not None else self._first_js_stamp
+        return max(self.js_stamp - since, 0.0)
+
+    def detector_alive(self) -> bool:
+        """Whether the detector is answering (see detector_silence_s)."""
+        return not self._detector_lost and self.detector_lag() <= self.p["detector_silence_s"]
 
     def _on_change(self, update: dict[str, Any]) -> str | None:
         self.p = {**self.p, **update}
         self.lc.set_gains(self._gains(self.p))
+        self.imu_stamps.max_lead_s = self.other_stamps.max_lead_s = self.p["max_stamp_lead_s"]
+        self.fallback.params = self._touchdown_params(self.p)
         if "rate_hz" in update:
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / self.p["rate_hz"], self._tick)
         return None
 
-    def _refuse(self, why: str) -> None:
+    def _refuse(self, why: str, reason: str = "imu") -> None:
         self.refused += 1
-        self.warn.warning("refused", f"imu/data refused: {why}")
+        self.warn.warning(f"refused_{reason}", f"imu/data refused: {why}")
 
     def _on_imu(self, msg: Imu) -> None:
         q = msg.orientation
@@ -153,13 +195,14 @@ class LevelControllerNode(Node):
         norm = math.sqrt(sum(v * v for v in values))
         if abs(norm - 1.0) > 0.01:
             return self._refuse(f"orientation norm {norm:.4f}: expected a unit quaternion")
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        if self.roll_stamp is not None and stamp < self.roll_stamp:
-            return self._refuse(f"stamp {stamp:.6f} s is before the previous "
-                                f"{self.roll_stamp:.6f} s")
+        stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        late = self.imu_stamps.check(stamp, self._now())
+        if late is not None:
+            return self._refuse(late.message, late.reason)
         rate = msg.angular_velocity.x  # REP 103: about x, the roll axis
         if not math.isfinite(rate):
             return self._refuse(f"angular_velocity.x {rate!r} is not finite")
+        self.imu_stamps.accept(stamp)
         self.roll = roll_from_quaternion(*values)
         self.roll_rate[0] = rate
         self.roll_stamp = stamp
@@ -177,9 +220,12 @@ class LevelControllerNode(Node):
         """wait_for_detector: the detector (and, for pi_rate_load, joint_states) have reached
         the newest IMU sample's time."""
         t = self.roll_stamp - 1e-9
+        js_done = self.js_stamp is not None and self.js_stamp >= t
+        if not self.detector_alive():  # the fallback's verdict is built on joint_states
+            return js_done
         done = self.detector_stamp is not None and self.detector_stamp >= t
         if self.p["level_controller.law"] == "pi_rate_load":
-            done = done and self.js_stamp is not None and self.js_stamp >= t
+            done = done and js_done
         return done
 
     def _release(self) -> None:
@@ -193,9 +239,10 @@ class LevelControllerNode(Node):
                 and time.monotonic() - self._pending_since > self.p["detector_timeout_s"]):
             self._pending_since = None
             self.detector_timeouts += 1
+            self._detector_lost = True  # until it answers again: no more waits on it
             self.warn.warning("detector", "no touchdown/state for the IMU sample within "
                               f"detector_timeout_s = {self.p['detector_timeout_s']:g} s: "
-                              "answering without it")
+                              "answering without it, on the controller's own load rule")
             self._step(sample=True)
 
     def _on_detector_state(self, msg: Float64MultiArray) -> None:
@@ -204,7 +251,12 @@ class LevelControllerNode(Node):
                                          f"({', '.join(DETECTOR_LABELS)}), got "
                                          f"{list(msg.data)}")
         sec, nanosec, touchdown = msg.data[0], msg.data[1], msg.data[2]
-        self.detector_stamp = sec + 1e-9 * nanosec
+        stamp = sec + 1e-9 * nanosec
+        ahead = self.other_stamps.check(stamp, self._now())
+        if ahead is not None:
+            return self._refuse_detector(ahead.message)
+        self.detector_stamp = stamp
+        self._detector_lost = False
         if touchdown > 0.5:
             self._on_touchdown(Bool(data=True))
         self._release()
@@ -214,17 +266,45 @@ class LevelControllerNode(Node):
         self.warn.warning("refused_detector", f"touchdown/state refused: {why}")
 
     def _on_joint_states(self, msg: JointState) -> None:
-        index = {n: i for i, n in enumerate(msg.name)}
-        if len(index) != len(msg.name):
-            return self._refuse_js(f"joint names {list(msg.name)} repeat a name")
-        if any(n not in index or index[n] >= len(msg.effort) for n in HIPS):
-            return self._refuse_js(f"no effort for {', '.join(HIPS)} in {list(msg.name)}")
+        index = joint_index(msg.name, HIPS)
+        if isinstance(index, Refusal):
+            return self._refuse_js(index.message)
+        if len(msg.effort) != len(msg.name):
+            return self._refuse_js(f"{len(msg.name)} names but {len(msg.effort)} efforts")
         effort = [msg.effort[index[n]] for n in HIPS]
         if not all(math.isfinite(e) for e in effort):
             return self._refuse_js(f"hip efforts {effort} are not finite")
+        stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        ahead = self.other_stamps.check(stamp, self._now())
+        if ahead is not None:
+            return self._refuse_js(ahead.message)
         self.hip_effort = np.array([effort])
-        self.js_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self._fallback_update(msg, stamp)
+        self.js_stamp = max(stamp, self.js_stamp if self.js_stamp is not None else stamp)
+        if self._first_js_stamp is None:
+            self._first_js_stamp = stamp
         self._release()
+
+    def _fallback_update(self, msg: JointState, stamp: float) -> None:
+        """The detector's load rule on these efforts (all four joints, when all are given);
+        engages the law on its verdict while the detector is lost."""
+        index = {n: i for i, n in enumerate(msg.name)}
+        if any(n not in index for n in JOINT_NAMES):
+            return  # a servo that did not answer this cycle: nothing to judge by
+        effort = [msg.effort[index[n]] for n in JOINT_NAMES]
+        if not all(math.isfinite(e) for e in effort):
+            return
+        # the detector node's time step: between stamps, at most its max_sample_gap_s default
+        dt = 0.0 if self.js_stamp is None else min(max(stamp - self.js_stamp, 0.0), 0.1)
+        self.fallback.update(np.asarray(effort, dtype=float).reshape(1, 2, 2), dt)
+        if (self.fallback.touchdown[0] and not self.lc.active[0]
+                and self.p["engage_on_touchdown"] and not self.detector_alive()):
+            self.lc.engage(True)
+            self.fallback_engaged = True
+            self.get_logger().error(
+                "touchdown by the controller's own load rule: touchdown_detector lost "
+                f"(its touchdown/state {self.detector_lag():.3f} s behind joint_states); "
+                "level controller on")
 
     def _refuse_js(self, why: str) -> None:
         self.js_refused += 1
@@ -309,8 +389,15 @@ class LevelControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         ok = self.status in ("levelling", "holding the descent posture")
-        st = DiagnosticStatus(level=DiagnosticStatus.OK if ok else DiagnosticStatus.WARN,
-                              name="level_controller", message=self.status,
+        level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
+        message = self.status
+        alive = self.detector_alive()
+        if not alive:
+            level = DiagnosticStatus.ERROR
+            message = (f"{self.status}; touchdown_detector lost (touchdown/state "
+                       f"{self.detector_lag():.3f} s behind joint_states): touchdown by the "
+                       "controller's own load rule")
+        st = DiagnosticStatus(level=level, name="level_controller", message=message,
                               hardware_id="level_controller")
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("active", bool(self.lc.active[0])), ("commands_sent", self.commands_sent),
@@ -319,6 +406,10 @@ class LevelControllerNode(Node):
             ("clamped_ticks", self.clamped_ticks),
             ("detector_waits", self.detector_waits),
             ("detector_timeouts", self.detector_timeouts),
+            ("detector_alive", alive),
+            ("detector_lag_s", f"{self.detector_lag():.4f}"),
+            ("fallback_touchdown", bool(self.fallback.touchdown[0])),
+            ("fallback_engaged", self.fallback_engaged),
             ("height_change_m", f"{float(self.lc.y_inc[0]):.5f}"))]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -52,6 +52,15 @@ DEFAULT_BAG_TOPICS = [
     "/clock",
 ]
 
+
+def _stamp_lead(node: str, what: str) -> ParamDef:
+    """`node`'s bound on how far ahead of its clock a stamp may be (rlg_nodes.input_checks)."""
+    return ParamDef(node, "max_stamp_lead_s", 1.0, f"{what} stamped more than this ahead of "
+                    "this node's clock is refused (one such stamp would otherwise lock out the "
+                    "valid messages after it); allow for clock offsets between machines and "
+                    "a sim clock that lags its samples, s", 1e-3, 3600.0, dynamic=True)
+
+
 NODES: dict[tuple[str, str], ParamDef] = table([
     # imu_node
     ParamDef(_I, "device", "i2c", "i2c: the chip on /dev/i2c-N; emulated: the register-level "
@@ -131,7 +140,8 @@ NODES: dict[tuple[str, str], ParamDef] = table([
     ParamDef(_B, "servo_ids", [1, 2, 3, 4], "servo ids in joint order left_hip, left_knee, "
              "right_hip, right_knee", 0, 252, length=_JOINTS, unique=True),
     ParamDef(_B, "zero_offsets_rad", [0.0] * _JOINTS, "servo angle (0 at tick 512) where "
-             "each joint reads 0, rad", -2.7, 2.7, length=_JOINTS),
+             "each joint reads 0, rad", -ax.MAX_ZERO_OFFSET_RAD, ax.MAX_ZERO_OFFSET_RAD,
+             length=_JOINTS),
     ParamDef(_B, "directions", [1] * _JOINTS, "+1 or -1 per joint: joint = direction "
              "(servo - offset)", choices=(1, -1), length=_JOINTS),
     ParamDef(_B, "lower_limits_rad", [-2.5] * _JOINTS, "lower joint limits, joint frame, rad",
@@ -163,6 +173,7 @@ NODES: dict[tuple[str, str], ParamDef] = table([
              "after the start-up checks"),
     ParamDef(_B, "diagnostics_rate_hz", 2.0, "diagnostics publish rate, Hz", 0.1, 50.0,
              dynamic=True),
+    _stamp_lead(_B, "a joint_commands message"),
     # touchdown_detector (its thresholds are the model's touchdown.* keys)
     ParamDef(_T, "watch_knees", True, "also watch the knee efforts (the paper watches the "
              "hips)", dynamic=True),
@@ -172,6 +183,10 @@ NODES: dict[tuple[str, str], ParamDef] = table([
              "long, s", 1e-3, 10.0, dynamic=True),
     ParamDef(_T, "diagnostics_period_s", 1.0, "diagnostics publish period (wall clock), s",
              0.05, 60.0),
+    ParamDef(_T, "effort_limit_nm", ax.STALL_TORQUE_NM, "the load register's full scale "
+             "(servo_bridge's stall_torque_nm): an effort beyond it is no servo's reading and "
+             "its message is refused, N m", 0.1, 10.0, dynamic=True),
+    _stamp_lead(_T, "a joint_states message"),
     # level_controller (its gains, posture and links are the model's keys)
     ParamDef(_L, "rate_hz", 200.0, "command rate, Hz", 1.0, 2000.0, dynamic=True),
     ParamDef(_L, "imu_timeout_s", 0.05, "imu/data older than this stops the commands, s",
@@ -194,6 +209,12 @@ NODES: dict[tuple[str, str], ParamDef] = table([
     ParamDef(_L, "detector_timeout_s", 2.0, "wait_for_detector: wall time to wait for the "
              "detector before answering without it (counted in the diagnostics), s",
              1e-3, 60.0),
+    ParamDef(_L, "detector_silence_s", 0.1, "the detector counts as lost when its "
+             "touchdown/state falls this far behind joint_states (stamps), or a "
+             "wait_for_detector wait times out: the controller then reports ERROR and "
+             "engages on its own copy of the detector's load rule, s", 0.005, 10.0,
+             dynamic=True),
+    _stamp_lead(_L, "an imu/data, joint_states or touchdown/state message"),
     # bag_recorder
     ParamDef(_R, "output_dir", "bags", "directory the bag directory is created in",
              nonempty=True),

@@ -9,7 +9,10 @@ Topics (relative names)
   temperature, error bits, comm error rate) and one for the bridge (achieved cycle rate, fault,
   watchdog, refused and clamped commands).
 - subscribes ``joint_commands`` (sensor_msgs/JointState, best effort so it accepts any
-  publisher): names + positions [rad]; optional velocities = speed limits [rad/s].
+  publisher): names + positions [rad]; optional velocities = speed limits [rad/s]. The stamp
+  is the time of the data the command is built on (the IMU sample it answers): a command
+  older than ``command_timeout_s`` is stale, and one more than ``max_stamp_lead_s`` ahead of
+  the node's clock is from no clock of this system; both are refused and move nothing.
 
 Services: ``enable_torque`` (std_srvs/SetBool), ``clear_fault`` (std_srvs/Trigger).
 
@@ -47,6 +50,7 @@ from rlg_nodes.drivers.dynamixel_bus import (
     result_name,
 )
 from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
+from rlg_nodes.input_checks import StampGate, stamp_seconds
 from rlg_nodes.node_params import node_params
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 
@@ -78,6 +82,10 @@ class ServoBridge(Node):
         self.sup = Supervisor(self.joints, SafetyConfig(
             p["command_timeout_s"], p["tracking_tolerance_rad"], p["tracking_timeout_s"],
             p["fault_action"]))
+        # a command's stamp is on the ROS clock (sim or system time), not the monotonic one
+        self.stamps = StampGate(p["max_stamp_lead_s"], max_age_s=p["command_timeout_s"],
+                                order=None)
+        self.stamp_refused = 0
         self.bus = DynamixelBus(cfg, clock=time.monotonic)  # the wire's time, never sim time
         self._last_readings: list = []
         self._needs_reinit = False
@@ -144,6 +152,10 @@ class ServoBridge(Node):
             if name in ("command_timeout_s", "tracking_tolerance_rad", "tracking_timeout_s",
                         "fault_action"):
                 setattr(cfg, name, value)
+                if name == "command_timeout_s":
+                    self.stamps.max_age_s = value
+            elif name == "max_stamp_lead_s":
+                self.stamps.max_lead_s = value
             elif name == "rate_hz":
                 self.timer.cancel()
                 self.destroy_timer(self.timer)
@@ -227,6 +239,12 @@ class ServoBridge(Node):
     # -- commands ------------------------------------------------------------------------------
 
     def _on_command(self, msg: JointState) -> None:
+        late = self.stamps.check(stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec),
+                                 self.get_clock().now().nanoseconds * 1e-9)
+        if late is not None:
+            self.stamp_refused += 1
+            self.warn.warning(f"refused_{late.reason}", f"joint_commands refused: {late.message}")
+            return
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
                                    self._now())
         if not outcome.accepted:
@@ -351,10 +369,13 @@ class ServoBridge(Node):
             "fault": f"{fault.kind}: {fault.message}" if fault else "none",
             "torque_enabled": self.sup.torque_enabled,
             "watchdog_holding": self.sup.watchdog_tripped,
-            "commands_refused": self.sup.refused,
+            "commands_refused": self.sup.refused + self.stamp_refused,
+            "commands_refused_stamp": self.stamp_refused,
             "commands_clamped": self.sup.clamped,
             "port_reopened": self.bus.reopen_count,
             "port_lost": self.bus.port_lost,
+            "port_rejected": self.bus.rejected_count,
+            "port_error": self.bus.last_open_error or "none",
         }.items()]
         arr.status.append(bridge)
         self.pub_diag.publish(arr)

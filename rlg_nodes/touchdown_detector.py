@@ -7,8 +7,12 @@ debounce time. Publishes, with reliable transient-local QoS so late joiners see 
   - ``touchdown`` std_msgs/Bool, latched true at the first contact of either leg;
   - ``touchdown/left``, ``touchdown/right`` std_msgs/Bool, each leg's contact state.
 Service ``touchdown/rearm`` (std_srvs/Trigger) forgets the landing for the next one.
-A joint_states message with missing joints, NaN efforts or a stamp going backwards is
-refused (throttled warning) and changes nothing.
+A joint_states message is refused (a throttled warning per reason; nothing changes) when its
+joint names repeat or miss a joint, its efforts or positions are not one per name or lie
+outside what a servo reports (efforts beyond ``effort_limit_nm``, the load register's full
+scale; positions beyond the servo's 300 degrees plus the largest calibration offset; NaN,
+inf), or its stamp is not after the last accepted one or more than ``max_stamp_lead_s``
+ahead of the node's clock (so one far-future stamp cannot lock out the valid ones after it).
 ``diagnostics`` (diagnostic_msgs/DiagnosticArray, every ``diagnostics_period_s`` of wall time,
 also while a sim clock is paused): joint_states received, accepted and refused by reason, the
 joint_states publishers matched, the last accepted stamp and the latched state, so what the
@@ -17,7 +21,6 @@ node did with its input can be read from outside.
 
 from __future__ import annotations
 
-import math
 import sys
 from typing import Any
 
@@ -30,6 +33,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
+from rlg_nodes.drivers import ax18_table as ax
+from rlg_nodes.input_checks import Refusal, StampGate, joint_index, stamp_seconds, within
 from rlg_nodes.node_params import node_params
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_sim.params import TouchdownParams
@@ -49,7 +54,8 @@ STATE_LABELS = ("stamp_sec", "stamp_nanosec", "touchdown", "left_contact", "righ
 STATE_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 #: Why a joint_states message was refused: the keys of the diagnostics' refusal counters.
-REFUSAL_REASONS = ("missing_joints", "effort_count", "non_finite", "stamp_order")
+REFUSAL_REASONS = ("missing_joints", "duplicate_joints", "effort_count", "position_count",
+                   "effort_range", "position_range", "stamp_future", "stamp_order")
 
 
 def _thresholds(values: dict[str, Any]) -> str | None:
@@ -101,7 +107,7 @@ class TouchdownDetectorNode(Node):
 
     def _build(self) -> None:
         self.detector = self._make_detector(self.p)
-        self._last_stamp: float | None = None
+        self.stamps = StampGate(self.p["max_stamp_lead_s"], order="after")
         self._state: tuple[bool, bool, bool] | None = None
         self.refused = 0
 
@@ -111,6 +117,7 @@ class TouchdownDetectorNode(Node):
         if why:
             return why
         self.p = merged
+        self.stamps.max_lead_s = merged["max_stamp_lead_s"]
         # New thresholds apply from here on; contact memory and baseline are kept.
         old = self.detector
         self.detector = self._make_detector(merged)
@@ -121,33 +128,40 @@ class TouchdownDetectorNode(Node):
             self.detector.first_leg = old.first_leg
         return None
 
-    def _refuse(self, reason: str, why: str) -> None:
+    def _refuse(self, refusal: Refusal) -> None:
         self.refused += 1
-        self.refusals[reason] += 1
-        self.warn.warning("refused", f"joint_states refused: {why}")
+        self.refusals[refusal.reason] += 1
+        self.warn.warning(f"refused_{refusal.reason}", f"joint_states refused: {refusal.message}")
+
+    def _check(self, msg: JointState) -> Refusal | list[float]:
+        """The efforts [N m] in JOINT_NAMES order, or why the message is refused."""
+        index = joint_index(msg.name, JOINT_NAMES)
+        if isinstance(index, Refusal):
+            return index
+        n = len(msg.name)
+        if len(msg.effort) != n:
+            return Refusal("effort_count", f"{n} names but {len(msg.effort)} efforts")
+        if len(msg.position) not in (0, n):
+            return Refusal("position_count", f"{n} names but {len(msg.position)} positions: "
+                           "expected one per name, or none")
+        effort = [msg.effort[index[j]] for j in JOINT_NAMES]
+        bad = (within(effort, self.p["effort_limit_nm"], "efforts", "N m", "effort_range")
+               or within(list(msg.position), ax.reportable_joint_bound_rad(), "positions",
+                         "rad", "position_range")
+               or self.stamps.check(stamp_seconds(msg.header.stamp.sec,
+                                                  msg.header.stamp.nanosec),
+                                    self.get_clock().now().nanoseconds * 1e-9))
+        return bad if bad is not None else effort
 
     def _on_joint_states(self, msg: JointState) -> None:
         self.received += 1
-        index = {n: i for i, n in enumerate(msg.name)}
-        missing = [n for n in JOINT_NAMES if n not in index]
-        if missing:
-            return self._refuse("missing_joints",
-                                f"missing joints {missing}: expected {list(JOINT_NAMES)}")
-        if len(msg.effort) != len(msg.name):
-            return self._refuse("effort_count",
-                                f"{len(msg.name)} names but {len(msg.effort)} efforts")
-        effort = [msg.effort[index[n]] for n in JOINT_NAMES]
-        if not all(math.isfinite(e) for e in effort):
-            return self._refuse("non_finite", f"efforts {effort} are not all finite")
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        if self._last_stamp is None:
-            dt = 0.0
-        elif stamp <= self._last_stamp:
-            return self._refuse("stamp_order", f"stamp {stamp:.6f} s is not after the "
-                                f"previous {self._last_stamp:.6f} s")
-        else:
-            dt = min(stamp - self._last_stamp, self.p["max_sample_gap_s"])
-        self._last_stamp = stamp
+        effort = self._check(msg)
+        if isinstance(effort, Refusal):
+            return self._refuse(effort)
+        stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        last = self.stamps.last
+        dt = 0.0 if last is None else min(stamp - last, self.p["max_sample_gap_s"])
+        self.stamps.accept(stamp)
         self.accepted += 1
         self.detector.update(np.asarray(effort, dtype=float).reshape(1, 2, 2), dt)
         self._publish()
@@ -164,7 +178,7 @@ class TouchdownDetectorNode(Node):
             level=DiagnosticStatus.OK, name="touchdown_detector",
             message="touchdown" if touchdown else "waiting for touchdown",
             hardware_id="touchdown_detector")
-        last = "" if self._last_stamp is None else f"{self._last_stamp:.9f}"
+        last = "" if self.stamps.last is None else f"{self.stamps.last:.9f}"
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("joint_states_received", self.received),
             ("joint_states_accepted", self.accepted),
@@ -195,7 +209,7 @@ class TouchdownDetectorNode(Node):
 
     def _on_rearm(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self.detector.rearm()
-        self._last_stamp = None
+        self.stamps.reset()
         self._publish(force=True)
         response.success = True
         response.message = "re-armed: waiting for the next touchdown"

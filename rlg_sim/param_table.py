@@ -168,6 +168,8 @@ _HALF_PI = math.pi / 2
 _SLOPE = math.pi / 3  # 90 degrees is a wall, not ground: slopes stay inside +-60 degrees
 _LC = ("level_controller",)
 _TD = ("touchdown_detector",)
+#: The detector's thresholds: the level controller's fallback detector reads them too.
+_TDF = ("touchdown_detector", "level_controller")
 
 
 def _pos(section: str, key: str, default: float, description: str, hi: float = INF,
@@ -232,11 +234,11 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
     ParamDef(_S, "control_rate_hz", 1000.0, "control period of the simulated loop, Hz",
              1.0, 20000.0),
     _pos(_S, "touchdown.effort_threshold_nm", 0.25, "contact when a watched effort departs "
-         "from its in-flight value by more, N m", 100.0, dynamic=True, readers=_TD),
+         "from its in-flight value by more, N m", 100.0, dynamic=True, readers=_TDF),
     _nonneg(_S, "touchdown.effort_release_nm", 0.1, "contact released below this "
-            "departure, N m", 100.0, dynamic=True, readers=_TD),
+            "departure, N m", 100.0, dynamic=True, readers=_TDF),
     _nonneg(_S, "touchdown.debounce_s", 0.005, "time above (below) the level before contact "
-            "(release) is declared, s", 1.0, dynamic=True, readers=_TD),
+            "(release) is declared, s", 1.0, dynamic=True, readers=_TDF),
     _pos(_P, "ground.stiffness_n_m", 1500.0, "ground spring k, N/m", 1e7),
     _nonneg(_P, "ground.damping_n_s_m", 30.0, "ground damper b, N s/m", 1e5),
     _nonneg(_P, "ground.mu_static", 0.6, "static friction coefficient", 10.0),

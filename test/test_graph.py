@@ -31,21 +31,25 @@ def domain(ros_env, monkeypatch):
     return ros_env
 
 
-def _config_with_law(tmp_path, law: str):
-    """The prototype's parameter file with another level-controller law."""
+def _config_with(tmp_path, law: str, terrain: str):
+    """The prototype's parameter file with another level-controller law and terrain kind."""
     text = CONFIG.read_text()
-    assert "      law: pi   " in text
-    path = tmp_path / f"prototype_{law}.yaml"
-    path.write_text(text.replace("      law: pi   ", f"      law: {law}   ", 1))
+    for line in ("      law: pi   ", "      kind: slope\n"):
+        assert text.count(line) == 1, line
+    text = text.replace("      law: pi   ", f"      law: {law}   ")
+    text = text.replace("      kind: slope\n", f"      kind: {terrain}\n")
+    path = tmp_path / f"prototype_{law}_{terrain}.yaml"
+    path.write_text(text)
     return path
 
 
-@pytest.mark.parametrize("law", ["pi", "pi_rate_load"])
-def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys, law):
+@pytest.mark.parametrize(("law", "terrain"), [("pi", "slope"), ("pi_rate_load", "slope"),
+                                              ("pi", "rough"), ("pi", "deck")])
+def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys, law, terrain):
     duration = 4.0
-    config = _config_with_law(tmp_path, law)
+    config = _config_with(tmp_path, law, terrain)
     params = load_params(config)
-    assert params.level.law == law
+    assert params.level.law == law and params.terrain.kind == terrain
     series, wall, codes = run_sim_graph(config, duration, 0.5, tmp_path, env=domain)
     assert codes == {"sim_plant": 0, "touchdown_detector": 0, "level_controller": 0}
     graph = summarize(series, params, duration, wall)
@@ -55,9 +59,14 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys,
     assert graph["level_law"] == head["level_law"] == law
     # The same summary as `rlg sim`, key for key, and it prints as `rlg sim` prints it.
     assert set(head) <= set(graph)
-    assert graph["outcome"] == head["outcome"] == "levelled"
+    assert graph["outcome"] == head["outcome"]
+    _print_summary(graph)
+    assert f"outcome {head['outcome']}" in capsys.readouterr().out
+    if terrain == "slope":
+        assert head["outcome"] == "levelled"
     if law == "pi":  # the law on the roll alone: the graph's loop is the headless one
-        assert graph["torque_saturated_s"] == head["torque_saturated_s"] == 0.0
+        assert graph["torque_saturated_s"] == pytest.approx(head["torque_saturated_s"],
+                                                            abs=0.02)
         assert graph["reach_saturated_s"] == pytest.approx(head["reach_saturated_s"], abs=0.02)
         assert graph["final_height_change_m"] == pytest.approx(head["final_height_change_m"],
                                                                abs=0.003)
@@ -70,13 +79,16 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys,
     # 200 Hz outside the lockstep, where rlg sim feeds the law the plant's torques at 1 kHz:
     # its graph landing agrees on the outcome, touchdown, settle time and roll (below), not
     # on each foot's millimetres of slide (3 against 13 mm on the left).
-    _print_summary(graph)
-    assert "outcome levelled" in capsys.readouterr().out
-    assert graph["first_contact"] == head["first_contact"] == "left"
-    assert graph["touchdown_s"] == pytest.approx(head["touchdown_s"], abs=0.01)
+    assert graph["first_contact"] == head["first_contact"]
+    # Touchdown within one control period: the graph sees contact on sim/contact/* at the
+    # truth rate, so at the first of its samples at or after the headless touchdown.
+    truth_period = 1.0 / 200.0
+    seen = math.ceil(head["touchdown_s"] / truth_period - 1e-6) * truth_period
+    assert graph["touchdown_s"] == pytest.approx(seen, abs=params.control_dt)
     assert graph["lc_trigger_s"] - graph["touchdown_s"] < 0.05
-    assert not graph["tipped_over"]
-    assert graph["level_settle_s"] == pytest.approx(head["level_settle_s"], abs=0.1)
+    assert graph["tipped_over"] == head["tipped_over"]
+    if head["level_settle_s"] is not None:
+        assert graph["level_settle_s"] == pytest.approx(head["level_settle_s"], abs=0.1)
     assert graph["final_roll_deg"] == pytest.approx(head["final_roll_deg"], abs=0.5)
     assert graph["roll_estimate_rms_error_deg"] <= 0.5
     # The roll traces agree sample by sample.
@@ -85,6 +97,36 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys,
     after = t > head["touchdown_s"]
     head_roll = np.interp(t[after], ref.series["t"], ref.series["roll"][:, 0])
     assert math.degrees(np.sqrt(np.mean((roll[after] - head_roll) ** 2))) < 0.3
+
+
+def test_a_detector_lost_before_touchdown_is_reported_and_the_gear_still_levels(domain,
+                                                                                tmp_path):
+    """touchdown_detector killed at 1.0 s (sim), before the left foot lands at 1.66 s: the
+    controller sees its heartbeat stop, says so, engages on its own copy of the load rule,
+    and the gear levels; rlg launch names the node it lost."""
+    killed = []
+
+    def on_tick(t: float, procs) -> None:
+        if t >= 1.0 and not killed:
+            procs["touchdown_detector"].send_signal(signal.SIGKILL)
+            procs["touchdown_detector"].wait()
+            killed.append(t)
+
+    duration = 4.0
+    series, wall, codes = run_sim_graph(CONFIG, duration, 0.5, tmp_path, env=domain,
+                                        on_tick=on_tick)
+    graph = summarize(series, P, duration, wall)
+    assert killed and codes["touchdown_detector"] == -signal.SIGKILL
+    assert [(d["node"], d["exit_code"]) for d in graph["lost_nodes"]] == [
+        ("touchdown_detector", -signal.SIGKILL)]
+    assert graph["lost_nodes"][0]["sim_time_s"] == pytest.approx(killed[0], abs=0.1)
+    assert graph["touchdown_s"] > killed[0] + 0.5, "the kill came before touchdown"
+    assert graph["lc_trigger_s"] - graph["touchdown_s"] < 0.05
+    assert graph["outcome"] == "levelled" and not graph["tipped_over"]
+    assert abs(graph["final_roll_deg"]) < 1.0
+    log = (tmp_path / "level_controller.log").read_text()
+    assert "touchdown by the controller's own load rule: touchdown_detector lost" in log
+    assert codes["sim_plant"] == 0 and codes["level_controller"] == 0
 
 
 def _stamp(msg) -> float:

@@ -110,6 +110,51 @@ def test_each_imu_sample_is_answered_with_its_stamp(ros_env, tmp_path):
         assert stop(proc) == 0
 
 
+def test_one_far_future_sample_does_not_lock_out_the_valid_ones(ros_env, tmp_path):
+    """A sample stamped 10^6 s ahead of the node's clock is refused by itself; the valid
+    samples after it are each answered (not refused as "before the previous")."""
+    proc = start("rlg_nodes.level_controller", ros_env, tmp_path, "level_controller")
+    client = Client(ros_env)
+    try:
+        stamps, diag = [], []
+        client.node.create_subscription(
+            JointState, "joint_commands",
+            lambda m: stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), 50)
+        client.node.create_subscription(DiagnosticArray, "diagnostics", lambda m: diag.extend(
+            {kv.key: kv.value for kv in st.values} for st in m.status
+            if st.name == "level_controller"), 10)
+        imu = client.node.create_publisher(Imu, "imu/data", qos_profile_sensor_data)
+        touchdown = client.node.create_publisher(Bool, "touchdown", LATCHED_QOS)
+        assert client.spin_until(lambda: len(stamps) > 3 and imu.get_subscription_count() > 0
+                                 and touchdown.get_subscription_count() > 0, 60)
+        touchdown.publish(Bool(data=True))
+        t0 = 1000.0  # sample stamps, far behind the node's clock (the system's)
+
+        def sample(t: float) -> None:
+            msg = Imu()
+            msg.orientation.w = 1.0
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(t * 1e9), 10**9)
+            imu.publish(msg)
+
+        sample(t0)
+        assert client.spin_until(lambda: stamps and abs(stamps[-1] - t0) < 1e-6, 10)
+        sample(time.time() + 1e6)  # 10^6 s ahead of the node's clock
+        sent = []
+        for k in range(1, 201):
+            t = t0 + 0.005 * k
+            sample(t)
+            sent.append(round(t, 6))
+            client.spin_until(lambda t=t: stamps and abs(stamps[-1] - t) < 1e-6, 5)
+        answered = {round(t, 6) for t in stamps} & set(sent)
+        assert len(answered) >= 0.97 * len(sent), "valid samples locked out"
+        assert not any(t > time.time() + 1e5 for t in stamps), "the outlier was acted on"
+        assert client.spin_until(lambda: diag and int(diag[-1]["imu_refused"]) == 1, 60)
+        assert proc.poll() is None
+    finally:
+        client.close()
+        assert stop(proc) == 0
+
+
 def test_stale_imu_stops_the_commands(graph):
     proc, client, commands, imu, touchdown = graph
     status = []  # (commands received by then, level_controller's diagnostics message)

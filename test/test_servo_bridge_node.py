@@ -85,9 +85,13 @@ class Client:
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 
-    def command(self, names, positions, velocities=()):
+    def command(self, names, positions, velocities=(), age_s: float = 0.0):
+        """A joint command stamped now (on the system clock, the bridge's ROS clock), or
+        age_s seconds ago."""
         msg = JointState(name=list(names), position=[float(p) for p in positions],
                          velocity=[float(v) for v in velocities])
+        now = self.node.get_clock().now().nanoseconds
+        msg.header.stamp = Time(nanoseconds=now - round(age_s * 1e9)).to_msg()
         self.pub.publish(msg)
 
     def call(self, client, request, timeout=WAIT_S):
@@ -133,11 +137,14 @@ def start_bridge(ros_env, port, *params: str, params_file=None, extra_file=None
     for f in (params_file, extra_file):
         if f:
             cmd += ["--params-file", str(f)]
-    # The emulator shares this process (and the machine) with other work: a 102 ms reply
+    # The emulator shares this process (and the machine) with other work: a 202 ms reply
     # timeout instead of 34 ms keeps a descheduled emulator thread from looking like a
-    # missing servo. No test here waits for a timeout of a present servo.
+    # missing servo, and 5 s without any reply before a comm fault (not 0.5 s) keeps a
+    # machine that stalls the test process for a moment from faulting the bus (flaky-hunt
+    # under extra load: "no reply from left_hip" mid-test). No test here waits for a timeout
+    # of a present servo; the comm-fault test sets its own comm_fault_timeout_s.
     cmd += ["-p", f"port:={port}", "-p", "diagnostics_rate_hz:=10.0", "-p",
-            "latency_timer_ms:=50"]
+            "latency_timer_ms:=100", "-p", "comm_fault_timeout_s:=5.0"]
     for p in params:
         cmd += ["-p", p]
     return subprocess.Popen(cmd, env=ros_env, cwd=REPO, stdout=subprocess.PIPE,
@@ -186,10 +193,16 @@ def test_commands_and_states_exchanged(emu, ros_env, client):
         client.command(["left_hip"], [math.nan])
         client.command(["tail"], [0.1])
         client.command(["left_hip", "right_knee"], [0.1])
-        # all three taken in and refused (the count says the bridge has seen them) ...
-        assert client.spin_until(lambda: client.bus_values().get("commands_refused") == "3")
+        # stale: built on data older than command_timeout_s (5 s), or stamped at 0
+        client.command(["left_hip"], [0.1], age_s=10.0)
+        client.command(["left_hip"], [0.1], age_s=client.node.get_clock().now().nanoseconds
+                       * 1e-9)
+        client.command(["left_hip"], [0.1], age_s=-1e6)  # from no clock of this system
+        # all six taken in and refused (the count says the bridge has seen them) ...
+        assert client.spin_until(lambda: client.bus_values().get("commands_refused") == "6")
         assert [emu.register(i, "goal_position") for i in IDS] == before, "nothing moved"
         values = client.bus_values()
+        assert values["commands_refused_stamp"] == "3"
         assert values["commands_clamped"] == "1" and float(values["achieved_rate_hz"]) > 0
         servo_diag = next(s for s in client.diags[-1].status if "left_hip" in s.name)
         keys = {v.key for v in servo_diag.values}
@@ -230,7 +243,8 @@ def test_watchdog_holds_the_present_position(ros_env, client, tmp_path):
             t.ticks_to_rad(here), abs=1e-9)), "the bridge has read the knee there"
         # Commands stop: after command_timeout_s the goal becomes the present position ...
         assert client.spin_until(lambda: client.bus_values().get("watchdog_holding") == "True"
-                                 and emu.register(2, "goal_position") == here)
+                                 and emu.register(2, "goal_position") == here), \
+            f"goal {emu.register(2, 'goal_position')} (here {here}); {client.bus_values()}"
         assert client.bus_values()["fault"] == "none"
         # ... where the knee stays: a second more at 0.8 rad/s would have taken it 0.8 rad on
         emu.advance(1.0)
@@ -390,7 +404,9 @@ def test_on_sim_time_the_watchdog_counts_sim_seconds(ros_env, monkeypatch):
     try:
         cycle_at(1.0)
         # the subscription's callback, called directly: the command's time is the sim time
-        bridge._on_command(JointState(name=["left_knee"], position=[1.0]))
+        command = JointState(name=["left_knee"], position=[1.0])
+        command.header.stamp = Time(nanoseconds=round(1.0 * 1e9)).to_msg()
+        bridge._on_command(command)
         cycle_at(1.01)
         assert knee_goal() == t.rad_to_ticks(1.0)
         wall.offset += 10.0  # ten wall seconds without a command ...

@@ -6,6 +6,7 @@ what it did, so "nothing fired" is only ever concluded about input the node proc
 """
 
 import math
+import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -71,15 +72,16 @@ class Detector:
                   f"the node did not report all {self.sent} joint_states sent")
 
     def feed(self, t0: float, seconds: float, efforts, names=JOINT_NAMES,
-             rate: float = 200.0) -> float:
+             rate: float = 200.0, positions=None) -> float:
         """Publish `seconds` of joint_states stamped from t0 at `rate`; return the next stamp.
 
         Returns once the node has received every message sent so far."""
         n = int(round(seconds * rate))
         for k in range(n):
             ns = round((t0 + k / rate) * 1e9)
-            msg = JointState(name=list(names), position=[0.0] * len(names),
-                             effort=list(efforts))
+            msg = JointState(name=list(names), effort=list(efforts),
+                             position=[0.0] * len(names) if positions is None
+                             else list(positions))
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
             self.pub.publish(msg)
             self.sent += 1
@@ -112,7 +114,7 @@ def test_fires_on_the_landing_load_latches_and_rearms(detector):
     t = det.feed(t, 0.2, [0.2, 0.0, 0.1, -0.08])
     t = det.feed(t, 0.02, [math.nan, 0.0, 0.0, 0.0])
     assert det.count("joint_states_accepted") == 140  # flight and noise: processed
-    assert det.count("refused_non_finite") == 4  # the NaN sample: processed and refused
+    assert det.count("refused_effort_range") == 4  # the NaN sample: processed and refused
     assert det.node_state() == ("false", "false", "false")
     assert True not in det.states["touchdown"]
     # The left leg takes the load.
@@ -157,6 +159,34 @@ def test_missing_joints_and_backward_stamps_are_refused(detector):
     det.feed(t, 0.1, [-0.3, 0.9, 0.15, -0.04])
     det.wait(lambda: det.states["touchdown"][-1:] == [True], "no touchdown after the refusals")
     assert det.count("joint_states_accepted") == 80
+    assert det.proc.poll() is None
+
+
+def test_future_stamps_repeated_names_and_impossible_values_decide_nothing(detector):
+    """Each is refused for its reason, and none of them moves the detector: the valid
+    samples after a far-future stamp are taken, and a real landing is still seen."""
+    det = detector
+    det.wait_connected()
+    t = det.feed(time.time() - 10.0, 0.2, FLIGHT)  # 40, stamped 10 s ago (wall clock node)
+    landing = [-0.3, 0.9, 0.15, -0.04]
+    det.feed(t + 1e6, 0.005, landing)  # one sample 10^6 s ahead of the node's clock
+    det.feed(t, 0.05, [*landing, 0.9], names=[*JOINT_NAMES, "left_hip"])
+    det.feed(t, 0.05, [1e30, 0.9, 0.15, -0.04])
+    det.feed(t, 0.05, [1e308, 0.9, 0.15, -0.04])
+    det.feed(t, 0.05, landing, positions=[math.inf, 0.0, 0.0, 0.0])
+    det.feed(t, 0.05, landing, positions=[0.0, 0.0])
+    assert det.count("refused_stamp_future") == 1
+    assert det.count("refused_duplicate_joints") == 10
+    assert det.count("refused_effort_range") == 20
+    assert det.count("refused_position_range") == 10
+    assert det.count("refused_position_count") == 10
+    assert det.count("joint_states_accepted") == 40
+    assert det.node_state() == ("false", "false", "false")
+    # the stamps after the outlier (not after it: it was never accepted) are taken
+    t = det.feed(t, 0.1, FLIGHT)
+    assert det.count("joint_states_accepted") == 60
+    det.feed(t, 0.1, landing)
+    det.wait(lambda: det.states["touchdown"][-1:] == [True], "the real landing was missed")
     assert det.proc.poll() is None
 
 

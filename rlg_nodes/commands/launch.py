@@ -193,17 +193,19 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
     t_q, q = arr("q", 4)
     _, effort = arr("effort", 4)
     contacts = [arr(f"contact_{leg}", 2) for leg in ("left", "right")]
-    # the first stamped verdict of touchdown, else the latched message's arrival
+    lc_rows = series["lc_state"]
+    # the first stamped verdict of touchdown, else the latched message's arrival, else (a
+    # detector lost, the controller's own load rule) the controller's first active state
     td_rows = ([t for t, v in series.get("verdict", []) if v]
-               or [t for t, v in series["touchdown"] if v])
+               or [t for t, v in series["touchdown"] if v]
+               or [t for t, v in lc_rows if len(v) > 7 and v[7] > 0.5][:1])
     slip_rows = series["slip"]
     slip = list(slip_rows[-1][1]) if slip_rows else []
     slip = (slip + [math.nan] * 4)[:4]
-    lc_rows = series["lc_state"]
     # active (7) and clamped (8) in level_controller/state's layout
     pinned = [len(v) > 8 and v[7] > 0.5 and v[8] > 0.5 for _, v in lc_rows]
     t_e, est = arr("roll_est")
-    return metrics.summarize(
+    summary = metrics.summarize(
         params,
         roll_t=t_r, roll=roll,
         contact_t=tuple(t for t, _ in contacts), normal=tuple(c[:, 0] for _, c in contacts),
@@ -223,6 +225,10 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
             "roll_source": "imu",
             "samples": {k: len(v) for k, v in series.items()},
         })
+    # the nodes that stopped before the landing ended (a node graph can lose one; rlg sim can't)
+    summary["lost_nodes"] = [{"node": name, "sim_time_s": round(t, 4), "exit_code": code}
+                             for t, name, code in series.get("lost_nodes", [])]
+    return summary
 
 
 class GraphNotReadyError(RuntimeError):
@@ -320,6 +326,7 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
         raise
     started = time.monotonic()
     limit = timeout_s if timeout_s is not None else 60.0 + 3.0 * duration / max(rtf, 0.05)
+    lost = rec.series.setdefault("lost_nodes", [])  # (sim time, node, exit code)
     try:
         while time.monotonic() - started < limit:
             executor.spin_once(timeout_sec=0.02)
@@ -328,8 +335,13 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
             # The sim clock, not the newest sample taken: samples may still be queued.
             if rec.now() >= duration:
                 break
-            dead = [n for n, p in procs.items() if p.poll() is not None and n == "sim_plant"]
-            if dead:
+            for name, proc in procs.items():
+                if proc.poll() is not None and name not in {n for _, n, _ in lost}:
+                    lost.append((rec.now(), name, proc.returncode))
+                    print(f"rlg launch: {name} stopped at sim time {rec.now():.3f} s "
+                          f"(exit code {proc.returncode}) before the landing ended",
+                          file=sys.stderr)
+            if "sim_plant" in {n for _, n, _ in lost}:
                 break
     finally:
         wall = time.monotonic() - started
