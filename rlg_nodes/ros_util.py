@@ -40,12 +40,15 @@ from rlg_sim.param_table import ParamDef
 
 
 class ThrottledLog:
-    """Warnings at most once per `period_s` (wall clock) for each key, cheap when dropped.
+    """Warnings at most once per `period_s` (wall clock) for each key and reason, cheap when
+    dropped.
 
     rclpy's own ``throttle_duration_sec`` looks up the calling source line on every call,
     also when it drops the message: about 0.3 ms here, which a 500 Hz callback cannot afford.
-    Here a dropped warning costs a dict lookup; the next one that passes says how many were
-    dropped since.
+    Here a dropped warning costs a dict lookup; the next one that passes for the same key and
+    reason says how many were dropped since, and for which reason. Reasons must come from a
+    small fixed set (a refusal's kind, not its text): each one is throttled on its own, so a
+    stream of one kind of bad input neither hides another kind nor lends it its count.
     """
 
     def __init__(self, logger: Any, period_s: float = 1.0,
@@ -53,20 +56,29 @@ class ThrottledLog:
         self._logger = logger
         self.period_s = period_s
         self._clock = clock
-        self._next: dict[str, float] = {}
-        self._dropped: dict[str, int] = {}
+        self._next: dict[tuple[str, str | None], float] = {}
+        self._dropped: dict[tuple[str, str | None], int] = {}
 
-    def warning(self, key: str, message: str) -> bool:
-        """Log `message` unless `key` was logged less than period_s ago; True if logged."""
+    def warning(self, key: str, message: str, reason: str | None = None) -> bool:
+        """Log `message` unless (`key`, `reason`) was logged less than period_s ago; True if
+        logged. reason: why, as a short fixed name (e.g. "stamp_order"); None: one per key."""
+        slot = (key, reason)
         now = self._clock()
-        if now < self._next.get(key, -math.inf):
-            self._dropped[key] = self._dropped.get(key, 0) + 1
+        if now < self._next.get(slot, -math.inf):
+            self._dropped[slot] = self._dropped.get(slot, 0) + 1
             return False
-        self._next[key] = now + self.period_s
-        dropped = self._dropped.pop(key, 0)
-        self._logger.warning(message if not dropped else
-                             f"{message} ({dropped} more since the last such warning)")
+        self._next[slot] = now + self.period_s
+        dropped = self._dropped.pop(slot, 0)
+        self._logger.warning(_with_dropped(message, dropped, reason))
         return True
+
+
+def _with_dropped(message: str, dropped: int, reason: str | None) -> str:
+    """`message` with the count of warnings of the same reason dropped before it."""
+    if not dropped:
+        return message
+    which = "" if reason is None else f" for reason {reason}"
+    return f"{message} ({dropped} more{which} since the last such warning)"
 
 
 class StartupError(RuntimeError):

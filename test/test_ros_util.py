@@ -102,6 +102,32 @@ def test_throttled_log_once_per_period_per_key_and_counts_the_dropped():
                          "after the period (5 more since the last such warning)"]
 
 
+def test_throttled_log_counts_each_reason_on_its_own():
+    """Two kinds of bad input under one key: each kind has its own period and its own count,
+    and a count is only ever attached to a line of the reason it counted."""
+    now = [100.0]
+    out = _Lines()
+    log = ThrottledLog(out, period_s=1.0, clock=lambda: now[0])
+    assert log.warning("refused", "bad stamp 1", reason="stamp_order")
+    assert log.warning("refused", "NaN 1", reason="non_finite")  # not hidden by the stamp one
+    for _ in range(19):
+        now[0] += 0.01
+        assert not log.warning("refused", "bad stamp", reason="stamp_order")
+    for _ in range(3):
+        assert not log.warning("refused", "NaN", reason="non_finite")
+    now[0] = 101.0
+    assert log.warning("refused", "NaN 2", reason="non_finite")
+    assert log.warning("refused", "bad stamp 2", reason="stamp_order")
+    assert not log.warning("refused", "bad stamp", reason="stamp_order")
+    now[0] = 102.0
+    assert log.warning("refused", "missing 1", reason="missing_joints")  # new: no count
+    assert out.lines == [
+        "bad stamp 1", "NaN 1",
+        "NaN 2 (3 more for reason non_finite since the last such warning)",
+        "bad stamp 2 (19 more for reason stamp_order since the last such warning)",
+        "missing 1"]
+
+
 @pytest.mark.parametrize("kind", ["events", "single"])
 def test_a_callback_that_raises_does_not_stop_the_node(context, kind):
     node = _node(context)
