@@ -159,7 +159,8 @@ class ImuNode(Node):
             )
         except Mpu6050IOError as exc:
             self.last_error = str(exc)
-            self._warn(f"MPU-6050 not answering, retrying every {p['reconnect_period_s']} s: {exc}")
+            self._warn("not_answering", f"MPU-6050 not answering, retrying every "
+                       f"{p['reconnect_period_s']} s: {exc}")
             self._next_connect = time.monotonic() + p["reconnect_period_s"]
             return False
         self.get_logger().info(
@@ -199,8 +200,10 @@ class ImuNode(Node):
 
     # -- the sample timer ---------------------------------------------------------------
 
-    def _warn(self, text: str) -> None:
-        self._bus_warn.warning("bus", text)  # throttled: a failing bus must not flood the log
+    def _warn(self, reason: str, text: str) -> None:
+        """A bus warning, throttled per reason (not_answering, who_am_i, frozen, read_failed):
+        a failing bus must not flood the log, nor one kind of failure hide another."""
+        self._bus_warn.warning("bus", text, reason=reason)
 
     def _tick(self) -> None:
         now = time.monotonic()
@@ -210,7 +213,7 @@ class ImuNode(Node):
                     self._connect()
                 except WhoAmIError as exc:
                     self.last_error = str(exc)
-                    self._warn(str(exc))
+                    self._warn("who_am_i", str(exc))
                     self._next_connect = now + self.p["reconnect_period_s"]
             return
         try:
@@ -218,12 +221,12 @@ class ImuNode(Node):
         except SensorFrozenError as exc:
             self.frozen_reads += 1
             self.last_error = str(exc)
-            self._warn(str(exc))
+            self._warn("frozen", str(exc))
             return
         except Mpu6050Error as exc:
             self.read_failures += 1
             self.last_error = str(exc)
-            self._warn(f"IMU read failed (will retry): {exc}")
+            self._warn("read_failed", f"IMU read failed (will retry): {exc}")
             return
         stamp = self.get_clock().now().to_msg()
         accel = self.mounting.to_body(s.accel)

@@ -50,6 +50,12 @@ STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m
 
 PARAMS = node_params("level_controller")
 
+#: Why an imu/data sample was refused (each kind is throttled and counted on its own).
+IMU_REFUSAL_REASONS = ("orientation_non_finite", "orientation_norm", "stamp_order",
+                       "rate_non_finite")
+#: Why a joint_states message was refused (pi_rate_load reads the hip efforts from it).
+JS_REFUSAL_REASONS = ("repeated_names", "missing_hips", "non_finite")
+
 
 def roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """REP 103 roll [rad] (about x) of an orientation quaternion."""
@@ -141,25 +147,27 @@ class LevelControllerNode(Node):
             self.timer = self.create_timer(1.0 / self.p["rate_hz"], self._tick)
         return None
 
-    def _refuse(self, why: str) -> None:
+    def _refuse(self, reason: str, why: str) -> None:
+        """Count and warn (throttled per reason, one of IMU_REFUSAL_REASONS)."""
         self.refused += 1
-        self.warn.warning("refused", f"imu/data refused: {why}")
+        self.warn.warning("refused", f"imu/data refused: {why}", reason=reason)
 
     def _on_imu(self, msg: Imu) -> None:
         q = msg.orientation
         values = (q.x, q.y, q.z, q.w)
         if not all(math.isfinite(v) for v in values):
-            return self._refuse(f"orientation {values} is not finite")
+            return self._refuse("orientation_non_finite", f"orientation {values} is not finite")
         norm = math.sqrt(sum(v * v for v in values))
         if abs(norm - 1.0) > 0.01:
-            return self._refuse(f"orientation norm {norm:.4f}: expected a unit quaternion")
+            return self._refuse("orientation_norm",
+                                f"orientation norm {norm:.4f}: expected a unit quaternion")
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self.roll_stamp is not None and stamp < self.roll_stamp:
-            return self._refuse(f"stamp {stamp:.6f} s is before the previous "
+            return self._refuse("stamp_order", f"stamp {stamp:.6f} s is before the previous "
                                 f"{self.roll_stamp:.6f} s")
         rate = msg.angular_velocity.x  # REP 103: about x, the roll axis
         if not math.isfinite(rate):
-            return self._refuse(f"angular_velocity.x {rate!r} is not finite")
+            return self._refuse("rate_non_finite", f"angular_velocity.x {rate!r} is not finite")
         self.roll = roll_from_quaternion(*values)
         self.roll_rate[0] = rate
         self.roll_stamp = stamp
@@ -216,19 +224,21 @@ class LevelControllerNode(Node):
     def _on_joint_states(self, msg: JointState) -> None:
         index = {n: i for i, n in enumerate(msg.name)}
         if len(index) != len(msg.name):
-            return self._refuse_js(f"joint names {list(msg.name)} repeat a name")
+            return self._refuse_js("repeated_names", f"joint names {list(msg.name)} repeat a name")
         if any(n not in index or index[n] >= len(msg.effort) for n in HIPS):
-            return self._refuse_js(f"no effort for {', '.join(HIPS)} in {list(msg.name)}")
+            return self._refuse_js("missing_hips",
+                                   f"no effort for {', '.join(HIPS)} in {list(msg.name)}")
         effort = [msg.effort[index[n]] for n in HIPS]
         if not all(math.isfinite(e) for e in effort):
-            return self._refuse_js(f"hip efforts {effort} are not finite")
+            return self._refuse_js("non_finite", f"hip efforts {effort} are not finite")
         self.hip_effort = np.array([effort])
         self.js_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         self._release()
 
-    def _refuse_js(self, why: str) -> None:
+    def _refuse_js(self, reason: str, why: str) -> None:
+        """Count and warn (throttled per reason, one of JS_REFUSAL_REASONS)."""
         self.js_refused += 1
-        self.warn.warning("refused_js", f"joint_states refused: {why}")
+        self.warn.warning("refused_js", f"joint_states refused: {why}", reason=reason)
 
     def _on_touchdown(self, msg: Bool) -> None:
         if msg.data and self.p["engage_on_touchdown"] and not self.lc.active[0]:

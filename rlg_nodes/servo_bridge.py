@@ -230,7 +230,8 @@ class ServoBridge(Node):
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
                                    self._now())
         if not outcome.accepted:
-            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}")
+            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}",
+                              reason=outcome.kind)  # each kind throttled and counted alone
         elif outcome.clamped:
             what = ", ".join(f"{n} {want:+.3f} -> {got:+.3f} rad"
                              for n, want, got in outcome.clamped)

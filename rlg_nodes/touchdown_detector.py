@@ -124,7 +124,8 @@ class TouchdownDetectorNode(Node):
     def _refuse(self, reason: str, why: str) -> None:
         self.refused += 1
         self.refusals[reason] += 1
-        self.warn.warning("refused", f"joint_states refused: {why}")
+        # throttled per reason: a flood of one kind must not hide or count another
+        self.warn.warning("refused", f"joint_states refused: {why}", reason=reason)
 
     def _on_joint_states(self, msg: JointState) -> None:
         self.received += 1

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from rlg_nodes.drivers import ax18_table as t
-from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
+from rlg_nodes.drivers.servo_supervisor import REFUSAL_KINDS, SafetyConfig, Supervisor
 
 NAMES = ["left_hip", "left_knee", "right_hip", "right_knee"]
 NONE = [(), (), (), ()]
@@ -22,18 +22,19 @@ def make(**kw):
     return sup
 
 
-@pytest.mark.parametrize("names, positions, velocities, why", [
-    (["left_hip"], [math.nan], [], "not finite"),
-    (["left_hip"], [math.inf], [], "not finite"),
-    (["tail"], [0.1], [], "unknown joint 'tail'"),
-    (["left_hip", "left_hip"], [0.1, 0.2], [], "repeated"),
-    (["left_hip", "left_knee"], [0.1], [], "3 names but 2 positions"),
-    (["left_hip"], [0.1], [0.0], "speed limit"),
-    (["left_hip"], [0.1], [math.nan], "speed limit"),
-    (["left_hip"], [0.1], [1.0, 2.0], "velocities"),
-    ([], [], [], "no joint names"),
+@pytest.mark.parametrize("names, positions, velocities, why, kind", [
+    (["left_hip"], [math.nan], [], "not finite", "non_finite_position"),
+    (["left_hip"], [math.inf], [], "not finite", "non_finite_position"),
+    (["tail"], [0.1], [], "unknown joint 'tail'", "unknown_joint"),
+    (["left_hip", "left_hip"], [0.1, 0.2], [], "repeated", "repeated_joint"),
+    (["left_hip", "left_knee"], [0.1], [], "3 names but 2 positions", "position_count"),
+    (["left_hip"], [0.1], [0.0], "speed limit", "bad_speed_limit"),
+    (["left_hip"], [0.1], [math.nan], "speed limit", "bad_speed_limit"),
+    (["left_hip"], [0.1], [1.0, 2.0], "velocities", "velocity_count"),
+    ([], [], [], "no joint names", "no_names"),
 ])
-def test_bad_commands_refused_whole_and_nothing_moves(names, positions, velocities, why):
+def test_bad_commands_refused_whole_and_nothing_moves(names, positions, velocities, why, kind):
+    """Refused with the reason in words and its kind (a node throttles each kind alone)."""
     sup = make()
     before = sup.goals()
     if names:  # a good joint in front: the whole message is refused, not just the bad part
@@ -41,6 +42,7 @@ def test_bad_commands_refused_whole_and_nothing_moves(names, positions, velociti
         velocities = [1.0, *velocities] if velocities else []
     out = sup.command(names, positions, velocities, 0.1)
     assert not out.accepted and why in out.reason
+    assert out.kind == kind and kind in REFUSAL_KINDS
     assert sup.goals() == before and sup.refused == 1
 
 
@@ -80,9 +82,10 @@ def test_tracking_fault_after_tolerance_and_time_and_travel_allowance():
     assert fault is not None and fault.kind == "tracking" and fault.joint == "left_hip"
     assert "0.900 rad from its setpoint" in fault.message
     assert not sup.torque_enabled and sup.goals() == {}, "relax: torque off"
-    assert not sup.command(["left_hip"], [0.0], [], 1.3).accepted
+    assert sup.command(["left_hip"], [0.0], [], 1.3).kind == "fault", "refused over a fault"
     assert sup.set_torque(True, 1.3) is not None, "cannot enable over a fault"
     assert sup.clear_fault(NONE, [], 1.4) is None and sup.fault is None
+    assert sup.command(["left_hip"], [0.0], [], 1.4).kind == "torque_disabled"
     assert sup.set_torque(True, 1.4) is None and sup.goals()[1] == (512, 0)
 
 

@@ -25,6 +25,11 @@ from dataclasses import dataclass, field
 from . import ax18_table as t
 
 FAULT_ACTIONS = ("relax", "hold")
+#: Why a command was refused (CommandOutcome.kind): a short fixed name per kind, so a node
+#: can throttle and count each kind on its own.
+REFUSAL_KINDS = ("no_names", "position_count", "velocity_count", "unknown_joint",
+                 "repeated_joint", "non_finite_position", "bad_speed_limit", "fault",
+                 "torque_disabled")
 
 
 @dataclass
@@ -50,8 +55,11 @@ class Fault:
 
 @dataclass(frozen=True)
 class CommandOutcome:
+    """accepted, or refused for `reason` (words) of `kind` (one of REFUSAL_KINDS)."""
+
     accepted: bool
     reason: str = ""
+    kind: str = ""
     clamped: tuple[tuple[str, float, float], ...] = ()  # (joint, requested, applied) rad
 
 
@@ -85,14 +93,15 @@ class Supervisor:
     def command(self, names: Sequence[str], positions: Sequence[float],
                 velocities: Sequence[float], now: float) -> CommandOutcome:
         """Validate and apply a joint command (joint frame; velocities = speed limits, rad/s)."""
-        why = self._invalid(names, positions, velocities)
-        if why is None and self.fault is not None:
-            why = f"fault active ({self.fault.kind}: {self.fault.message}); clear it first"
-        if why is None and not self.torque_enabled:
-            why = "torque is disabled; enable it first"
-        if why is not None:
+        refusal = self._invalid(names, positions, velocities)
+        if refusal is None and self.fault is not None:
+            refusal = ("fault", f"fault active ({self.fault.kind}: {self.fault.message}); "
+                       "clear it first")
+        if refusal is None and not self.torque_enabled:
+            refusal = ("torque_disabled", "torque is disabled; enable it first")
+        if refusal is not None:
             self.refused += 1
-            return CommandOutcome(False, why)
+            return CommandOutcome(False, refusal[1], kind=refusal[0])
         clamped = []
         for k, name in enumerate(names):
             j = self.joints.index[name]
@@ -109,26 +118,29 @@ class Supervisor:
         return CommandOutcome(True, clamped=tuple(clamped))
 
     def _invalid(self, names: Sequence[str], positions: Sequence[float],
-                 velocities: Sequence[float]) -> str | None:
+                 velocities: Sequence[float]) -> tuple[str, str] | None:
+        """(kind, why) of a malformed command, or None."""
         if not names:
-            return "no joint names"
+            return "no_names", "no joint names"
         if len(positions) != len(names):
-            return f"{len(names)} names but {len(positions)} positions: expected one each"
+            return ("position_count",
+                    f"{len(names)} names but {len(positions)} positions: expected one each")
         if velocities and len(velocities) != len(names):
-            return (f"{len(names)} names but {len(velocities)} velocities: expected none or "
-                    "one speed limit per joint")
+            return ("velocity_count", f"{len(names)} names but {len(velocities)} velocities: "
+                    "expected none or one speed limit per joint")
         unknown = [n for n in names if n not in self.joints.index]
         if unknown:
-            return f"unknown joint {unknown[0]!r}: expected one of {', '.join(self.joints.names)}"
+            return ("unknown_joint", f"unknown joint {unknown[0]!r}: expected one of "
+                    f"{', '.join(self.joints.names)}")
         if len(set(names)) != len(names):
-            return f"joint names repeated in {list(names)}"
+            return "repeated_joint", f"joint names repeated in {list(names)}"
         for n, p in zip(names, positions, strict=True):
             if not math.isfinite(p):
-                return f"{n}: position {p!r} rad is not finite"
+                return "non_finite_position", f"{n}: position {p!r} rad is not finite"
         for n, v in zip(names, velocities, strict=False):
             if not (math.isfinite(v) and v > 0.0):
-                return (f"{n}: speed limit {v!r} rad/s: expected a positive finite value "
-                        "(leave velocity empty for no limit)")
+                return ("bad_speed_limit", f"{n}: speed limit {v!r} rad/s: expected a positive "
+                        "finite value (leave velocity empty for no limit)")
         return None
 
     def _set_target(self, j: int, pos: float, speed: float, now: float) -> None:
