@@ -4,7 +4,9 @@ Nodes declare their parameters through :func:`declare_parameters` from the param
 (rlg_nodes.node_params.node_params: default, unit, description, range or choices, read-only
 unless dynamic). A value out of range stops start-up with the parameter name and the allowed
 range; at run time (`ros2 param set`) a bad value is refused with the same reason and the old
-value stays; a read-only one is refused by ROS.
+value stays; a read-only one is refused by ROS, a name the node does not declare is refused
+naming it (and the closest declared name). An integer is taken for a float parameter, on the
+command line, in a file and at run time.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import math
 import sys
 import time
 import traceback
+import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -23,9 +26,11 @@ from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
+    ParameterType,
     SetParametersResult,
 )
 from rclpy.context import Context
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import (
     Executor,
     ExternalShutdownException,
@@ -85,6 +90,65 @@ class StartupError(RuntimeError):
     """A node cannot start (bad parameter, missing hardware); the message says why."""
 
 
+class UndeclaredParameterError(ParameterNotDeclaredException):
+    """A set of a parameter the node does not declare, with a message that names it.
+
+    rclpy 7.1.6 says "Invalid access to undeclared parameter(s): []": its check tests a
+    generator with any(), which consumes the first undeclared name, then lists the rest.
+    A subclass of rclpy's exception, so its SetParameters services still turn it into a
+    refusal with this message as the reason, and local callers still catch what they did."""
+
+    def __init__(self, name: str, node_name: str, declared: Sequence[str]) -> None:
+        Exception.__init__(self, f"parameter {name!r} is not declared by {node_name}"
+                           + did_you_mean(name, declared))
+        self.parameters = [name]
+
+
+def did_you_mean(key: str, names: Sequence[str]) -> str:
+    """'; did you mean 'x'?' for the name in `names` closest to `key` (a typo), or ''."""
+    close = difflib.get_close_matches(key, list(names), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def as_declared_type(param: Parameter, declared: int) -> Parameter:
+    """`param` with integers widened to floats where the parameter is declared a double or a
+    double array (rcl_interfaces ParameterType `declared`), otherwise `param` itself.
+
+    `-p real_time_factor:=2`, `key: 2` in a file and `ros2 param set ... 2` all give an
+    INTEGER, which rclpy refuses for a DOUBLE parameter. Any other mismatch (a bool or a
+    string for a float) is left to rclpy's type check, which refuses it."""
+    if param.type_ == Parameter.Type.INTEGER and declared == ParameterType.PARAMETER_DOUBLE:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    if (param.type_ == Parameter.Type.INTEGER_ARRAY
+            and declared == ParameterType.PARAMETER_DOUBLE_ARRAY):
+        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
+    return param
+
+
+#: Nodes that have rlg's pre-set callback (rclpy concatenates what each pre-set callback
+#: returns, so a second one would hand every parameter over twice).
+_PRE_SET_NODES: weakref.WeakSet[Node] = weakref.WeakSet()
+
+
+def _add_pre_set_callback(node: Node) -> None:
+    """Before rclpy's own checks on a set (local or through the SetParameters services):
+    refuse an undeclared name with a message naming it, widen integers for floats."""
+    if node in _PRE_SET_NODES:
+        return
+    _PRE_SET_NODES.add(node)
+
+    def _pre_set(changes: list[Parameter]) -> list[Parameter]:
+        out = []
+        for change in changes:
+            if not node.has_parameter(change.name):
+                raise UndeclaredParameterError(change.name, node.get_name(),
+                                               node.get_parameters_by_prefix("").keys())
+            out.append(as_declared_type(change, node.describe_parameter(change.name).type))
+        return out
+
+    node.add_pre_set_parameters_callback(_pre_set)
+
+
 def descriptor(p: ParamDef) -> ParameterDescriptor:
     """The ROS descriptor of a table entry: description with unit, read-only unless dynamic,
     the allowed values in words, and the numeric range of a scalar with both ends finite
@@ -116,12 +180,24 @@ def declare_parameters(
     Raises StartupError naming the parameter and its allowed range when a start-up value
     (default, --params-file or -p override) is invalid. Later changes are validated the same
     way; `on_change({name: value})` runs after validation and may refuse with a reason.
+    An integer is taken for a float parameter (converted), at start-up and when set; a set of
+    a name the node does not declare is refused naming it (UndeclaredParameterError).
+    Not `dynamic_typing`: that would accept any type on set and keep the integer.
     """
     by_name = {p.name: p for p in params}
     values: dict[str, Any] = {}
+    # rclpy keeps what the files and -p gave the node here (no public API)
+    overrides = getattr(node, "_parameter_overrides", {})
     for p in params:
+        given = overrides.get(p.name)
         try:
-            node.declare_parameter(p.name, p.default, descriptor(p))
+            widened = given if given is None else as_declared_type(
+                given, Parameter.Type.from_parameter_value(p.default).value)
+            if widened is not given:  # an integer for a float, which rclpy would refuse
+                node.declare_parameter(p.name, widened.value, descriptor(p),
+                                       ignore_override=True)
+            else:  # rclpy applies the override and checks its type against the default's
+                node.declare_parameter(p.name, p.default, descriptor(p))
         except Exception as exc:  # rclpy raises several types for a bad override
             raise StartupError(f"parameter {exc}; expected {p.allowed()}") from exc
         value = node.get_parameter(p.name).value
@@ -146,6 +222,7 @@ def declare_parameters(
                 return SetParametersResult(successful=False, reason=why)
         return SetParametersResult(successful=True)
 
+    _add_pre_set_callback(node)
     node.add_on_set_parameters_callback(_on_set)
     return values
 
@@ -212,10 +289,8 @@ def unknown_parameters(node: Node) -> str | None:
     for key in given:
         if key in known or key.startswith("qos_overrides."):
             continue
-        close = difflib.get_close_matches(key, list(node._parameters), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
         return (f"unknown parameter {key!r}: {node.get_name()} does not declare it and no "
-                f"node of the suite reads it{hint}")
+                f"node of the suite reads it{did_you_mean(key, list(node._parameters))}")
     return None
 
 

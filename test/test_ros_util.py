@@ -1,9 +1,13 @@
 """The shared parameter declaration: ranges enforced at start and on set, old value kept."""
 
 import math
+import time
 
 import pytest
 import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 
 from rlg_nodes.ros_util import (
@@ -176,3 +180,108 @@ def test_a_parameter_nothing_reads_is_named_with_the_closest_known_one(context):
                          Parameter("level_controller.kp_m_per_rad", value=0.1)])
     declare_parameters(ok, SPECS)
     assert unknown_parameters(ok) is None
+
+
+def _peer_call(context, node, srv_type, service: str, request):
+    """Call one of `node`'s services from a second node in the same context."""
+    peer = rclpy.node.Node("peer", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    try:
+        client = peer.create_client(srv_type, service)
+        deadline = time.monotonic() + 60.0
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        future = client.call_async(request)
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert future.done(), f"no answer from {service}"
+        return future.result()
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+
+
+def _msg(name: str, value) -> ParameterMsg:
+    return Parameter(name, value=value).to_parameter_msg()
+
+
+def test_a_runtime_set_of_an_undeclared_name_is_refused_naming_it(context):
+    node = _node(context)
+    declare_parameters(node, SPECS)
+    with pytest.raises(ParameterNotDeclaredException, match="'rate_hzz'.*did you mean 'rate_hz'"):
+        node.set_parameters([Parameter("rate_hzz", value=5.0)])
+    res = _peer_call(context, node, SetParameters, "t/set_parameters", SetParameters.Request(
+        parameters=[_msg("rate_hzz", 5.0), _msg("xyzzy", 1)]))
+    (typo, other) = res.results
+    assert not typo.successful and "'rate_hzz'" in typo.reason and "'rate_hz'" in typo.reason
+    assert not other.successful and "'xyzzy'" in other.reason and "did you mean" not in other.reason
+    res = _peer_call(context, node, SetParametersAtomically, "t/set_parameters_atomically",
+                     SetParametersAtomically.Request(parameters=[_msg("count", 4),
+                                                                 _msg("mode_", "relax")]))
+    assert not res.result.successful and "'mode_'" in res.result.reason
+    assert node.get_parameter("count").value == 3, "atomic: nothing set"
+    node.destroy_node()
+
+
+FLOATS = [ParamDef("t", "rate_hz", 200.0, "publish rate", 1.0, 1000.0, dynamic=True),
+          ParamDef("t", "offset_m", [0.0, 0.0], "offsets", length=2, dynamic=True),
+          ParamDef("t", "count", 3, "retries", 0, 10, dynamic=True)]
+
+
+def test_an_integer_given_for_a_float_is_taken_as_a_float(context):
+    node = _node(context, [Parameter("rate_hz", value=2), Parameter("offset_m", value=[1, 2])])
+    seen = []
+    values = declare_parameters(node, FLOATS, on_change=lambda u: seen.append(u) or None)
+    assert values == {"rate_hz": 2.0, "offset_m": [1.0, 2.0], "count": 3}
+    assert type(values["rate_hz"]) is float
+    assert node.get_parameter("rate_hz").type_ == Parameter.Type.DOUBLE
+    assert node.get_parameter("offset_m").type_ == Parameter.Type.DOUBLE_ARRAY
+    result = node.set_parameters([Parameter("rate_hz", value=5)])[0]
+    assert result.successful and seen == [{"rate_hz": 5.0}] and type(seen[0]["rate_hz"]) is float
+    res = _peer_call(context, node, SetParameters, "t/set_parameters", SetParameters.Request(
+        parameters=[_msg("rate_hz", 7), _msg("offset_m", [3, 4])]))
+    assert [r.successful for r in res.results] == [True, True], res.results
+    assert node.get_parameter("rate_hz").value == 7.0
+    assert node.get_parameter("rate_hz").type_ == Parameter.Type.DOUBLE
+    assert list(node.get_parameter("offset_m").value) == [3.0, 4.0]
+    result = node.set_parameters([Parameter("rate_hz", value=5000)])[0]
+    assert not result.successful and "rate_hz" in result.reason, "the range still applies"
+    node.destroy_node()
+
+
+def test_integers_for_floats_from_the_command_line_and_a_file(tmp_path):
+    """What rcl parses from `-p rate_hz:=2` and a file's `rate_hz: 2` (INTEGER values)."""
+    params = tmp_path / "params.yaml"
+    params.write_text("t:\n  ros__parameters:\n    offset_m: [1, 2]\n")
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, args=["--ros-args", "-p", "rate_hz:=2", "--params-file", str(params)])
+    try:
+        node = _node(ctx)
+        assert declare_parameters(node, FLOATS) == {
+            "rate_hz": 2.0, "offset_m": [1.0, 2.0], "count": 3}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("value", [True, "fast"])
+def test_a_bool_or_a_string_for_a_float_is_still_refused(context, value):
+    node = _node(context, [Parameter("rate_hz", value=value)])
+    with pytest.raises(StartupError, match="rate_hz"):
+        declare_parameters(node, FLOATS)
+    node.destroy_node()
+    node = _node(context)
+    declare_parameters(node, FLOATS)
+    result = node.set_parameters([Parameter("rate_hz", value=value)])[0]
+    assert not result.successful and "type" in result.reason
+    assert node.get_parameter("rate_hz").value == 200.0
+    node.destroy_node()
+
+
+def test_a_float_for_an_integer_is_still_refused(context):
+    node = _node(context, [Parameter("count", value=3.0)])
+    with pytest.raises(StartupError, match="count"):
+        declare_parameters(node, FLOATS)
+    node.destroy_node()
