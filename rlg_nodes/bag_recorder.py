@@ -35,7 +35,9 @@ from .ros_util import StartupError, declare_parameters, run_node
 #: The topic contract of the node graph (relative names) plus /clock and the truth.
 DEFAULT_TOPICS = DEFAULT_BAG_TOPICS
 
-PARAMS = node_params("bag_recorder")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "bag_recorder"
+PARAMS = node_params(NODE_NAME)
 
 
 def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
@@ -56,7 +58,7 @@ class BagRecorder(Node):
     """Records the configured topics into one bag; see the module docstring."""
 
     def __init__(self) -> None:
-        super().__init__("bag_recorder")
+        super().__init__(NODE_NAME)
         self.cfg = declare_parameters(self, PARAMS, self._on_change)
         name = self.cfg["bag_name"] or datetime.now().strftime("rlg_%Y%m%d-%H%M%S")
         self.bag_path = Path(self.cfg["output_dir"]).expanduser() / name
@@ -206,7 +208,7 @@ def main(args: list[str] | None = None) -> int:
         holder["node"] = BagRecorder()
         return holder["node"]
 
-    status = run_node(make, args)
+    status = run_node(make, args, name=NODE_NAME)
     node = holder.get("node")
     return status or (node.exit_status if node is not None else 0)
 

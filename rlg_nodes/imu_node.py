@@ -53,7 +53,9 @@ from rlg_sim.tilt_filter import (
     TiltEstimator,
 )
 
-PARAMS = node_params("imu_node")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "imu_node"
+PARAMS = node_params(NODE_NAME)
 
 _FILTER_KEYS = ("filter_q_angle_rad2_per_s", "filter_q_bias_rad2_per_s3", "filter_r_measure_rad2",
                 "filter_r_rate_hz", "filter_trust_full_below", "filter_trust_none_above")
@@ -64,7 +66,7 @@ class ImuNode(Node):
     """The MPU-6050 node; see the module docstring for topics and behaviour."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("imu_node", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.p = declare_parameters(self, PARAMS, self._on_change)
         why = self._cross_check(self.p)
         if why:
@@ -413,7 +415,7 @@ class ImuNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(ImuNode, args))
+    sys.exit(run_node(ImuNode, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":

@@ -48,7 +48,9 @@ HIPS = ("left_hip", "right_hip")
 STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m",
                 "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active", "clamped")
 
-PARAMS = node_params("level_controller")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "level_controller"
+PARAMS = node_params(NODE_NAME)
 
 #: Why an imu/data sample was refused (each kind is throttled and counted on its own).
 IMU_REFUSAL_REASONS = ("orientation_non_finite", "orientation_norm", "stamp_order",
@@ -64,7 +66,7 @@ def roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
 
 class LevelControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("level_controller", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
         p = self.p
         self.leg = LegParams(m1=0.0, m2=0.0, L1=p["leg.l1_m"], L2=p["leg.l2_m"], g=0.0)
@@ -336,7 +338,7 @@ class LevelControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(LevelControllerNode, args))
+    sys.exit(run_node(LevelControllerNode, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":

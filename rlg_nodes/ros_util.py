@@ -14,11 +14,14 @@ from __future__ import annotations
 import difflib
 import gc
 import math
+import os
 import sys
+import tempfile
 import time
 import traceback
 import weakref
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -37,10 +40,12 @@ from rclpy.executors import (
     ShutdownException,
     SingleThreadedExecutor,
 )
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rlg_nodes.node_params import EXECUTOR, all_params
+from rlg_nodes.ros_args import logger_name, params_file_errors, rcl_init_error
 from rlg_sim.param_table import ParamDef
 
 
@@ -294,15 +299,52 @@ def unknown_parameters(node: Node) -> str | None:
     return None
 
 
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+def _init_holding_stderr(args: list[str] | None) -> None:
+    """rclpy.init(args), with what rcl writes to fd 2 meanwhile held back: passed on when it
+    succeeds, dropped when it raises (rcl logs its own line about the failure, and the caller
+    says it all in one)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2: nothing to hold back
+        rclpy.init(args=args)
+        return
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        text = held.read()
+    if text:
+        os.write(2, text)
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
+             name: str | None = None) -> int:
     """init, build the node, spin; on Ctrl-C / SIGTERM destroy the node and shut down.
 
-    A node whose construction raises StartupError, or that was given a parameter no node of
-    the suite reads (a typo), logs the reason and exits with status 2.
+    A parameter file that is missing, unreadable or not valid YAML, or that rcl cannot parse,
+    stops the node before it starts: one line naming the file and why, status 2. A node whose
+    construction raises StartupError, or that was given a parameter no node of the suite
+    reads (a typo), logs the reason and exits with status 2. Those lines are logged under the
+    node's name (`name`, after any `__node`/`__ns` remap; default: the executable's name).
     Nodes that own hardware close it in their destroy_node(). The node's `executor`
     parameter picks the executor; a callback that raises does not stop it (spin_guarded).
     """
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    log = rclpy.logging.get_logger(logger_name(argv, name or Path(sys.argv[0]).stem))
+    problems = params_file_errors(argv)
+    if problems:  # rcl would end in a traceback about the first of them
+        log.fatal(f"cannot start: {'; '.join(problems)}")
+        return 2
+    try:
+        _init_holding_stderr(args)
+    except _rclpy.RCLError as exc:  # what only rcl finds (a list of mixed types, a bad -p)
+        log.fatal(f"cannot start: {rcl_init_error(str(exc))}")
+        return 2
     node: Node | None = None
     executor: Executor | None = None
     status = 0
@@ -324,7 +366,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
-        rclpy.logging.get_logger("rlg").fatal(f"cannot start: {exc}")
+        (node.get_logger() if node is not None else log).fatal(f"cannot start: {exc}")
         status = 2
     finally:
         if executor is not None:

@@ -54,14 +54,16 @@ JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 _N = len(JOINT_NAMES)
 
 
-PARAMS = node_params("servo_bridge")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "servo_bridge"
+PARAMS = node_params(NODE_NAME)
 
 
 class ServoBridge(Node):
     """The ROS shell around DynamixelBus + Supervisor."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("servo_bridge", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.warn = ThrottledLog(self.get_logger())
         p = declare_parameters(self, PARAMS, self._on_change)
         self.p = p
@@ -371,7 +373,7 @@ class ServoBridge(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(ServoBridge, args)
+    return run_node(ServoBridge, args, name=NODE_NAME)
 
 
 if __name__ == "__main__":

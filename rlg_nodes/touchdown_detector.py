@@ -40,7 +40,9 @@ from rlg_sim.touchdown import TouchdownDetector
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-PARAMS = node_params("touchdown_detector")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "touchdown_detector"
+PARAMS = node_params(NODE_NAME)
 
 #: touchdown/state (std_msgs/Float64MultiArray, one per accepted joint_states): the stamp of
 #: the joint_states it has processed (sec, nanosec, exact in doubles) and the state after it.
@@ -60,7 +62,7 @@ def _thresholds(values: dict[str, Any]) -> str | None:
 
 class TouchdownDetectorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("touchdown_detector", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.warn = ThrottledLog(self.get_logger())
         self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
         why = _thresholds(self.p)
@@ -204,7 +206,7 @@ class TouchdownDetectorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(TouchdownDetectorNode, args))
+    sys.exit(run_node(TouchdownDetectorNode, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":
