@@ -358,6 +358,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         executor.add_node(node)
         # Also warms rclpy's logging path: its first call scans every loaded module (tens of
         # ms), which would otherwise land in the first callback that logs, at touchdown.
+        # `rlg launch` reads this line as "started" (commands.launch.READY_MARK).
         node.get_logger().info(f"ready ({kind} executor)")
         # Everything built so far lives as long as the node: keep it out of the collector's
         # scans, which otherwise stall a 500 Hz loop for milliseconds now and then.

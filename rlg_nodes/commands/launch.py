@@ -90,6 +90,58 @@ def start_nodes(profile_name: str, params_file: Path, log_dir: Path,
     return procs
 
 
+#: Exit codes of a node stopped by stop_nodes' signals (run_node returns 0 on SIGINT/SIGTERM).
+_STOPPED_CODES = (0, -signal.SIGINT, -signal.SIGTERM, -signal.SIGKILL)
+
+
+def first_error_line(log_text: str) -> str:
+    """The line of a node's log that says why it stopped: its first [FATAL] or [ERROR] line,
+    else its last line (a traceback's is the exception)."""
+    lines = [line.strip() for line in log_text.splitlines() if line.strip()]
+    for line in lines:
+        if line.startswith(("[FATAL]", "[ERROR]")):
+            return line
+    return lines[-1] if lines else "(no output)"
+
+
+def exit_report(codes: dict[str, int], log_dir: Path) -> list[str]:
+    """'NAME exited with CODE: first error line' for each node in `codes` (its log file is
+    log_dir/NAME.log, as start_nodes writes it)."""
+    out = []
+    for name, code in codes.items():
+        try:
+            text = (log_dir / f"{name}.log").read_text(errors="replace")
+        except OSError as exc:
+            text = f"(no log: {exc.strerror})"
+        out.append(f"{name} exited with {code}: {first_error_line(text)}")
+    return out
+
+
+#: What run_node logs once a node has started (rlg_nodes.ros_util.run_node).
+READY_MARK = "]: ready ("
+
+
+def wait_started_or_exited(procs: dict[str, subprocess.Popen], log_dir: Path,
+                           timeout_s: float = 30.0) -> None:
+    """Wait until each node has exited or logged that it started (READY_MARK in its log), at
+    most timeout_s: when one node fails at start-up, the others that fail too are then
+    reported as well, not stopped while they start."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        starting = [n for n, p in procs.items() if p.poll() is None
+                    and READY_MARK not in _read_log(log_dir, n)]
+        if not starting:
+            return
+        time.sleep(0.1)
+
+
+def _read_log(log_dir: Path, name: str) -> str:
+    try:
+        return (log_dir / f"{name}.log").read_text(errors="replace")
+    except OSError:
+        return ""
+
+
 def stop_nodes(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> dict[str, int]:
     """SIGINT every node, then SIGINT again, SIGTERM and SIGKILL for the ones still running."""
     for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
@@ -226,7 +278,12 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
 
 
 class GraphNotReadyError(RuntimeError):
-    """The sim profile's nodes did not connect in time."""
+    """The sim profile's nodes did not connect in time, or `exited` ({name: exit code})
+    before the landing started."""
+
+    def __init__(self, message: str, exited: dict[str, int] | None = None) -> None:
+        super().__init__(message)
+        self.exited = exited or {}
 
 
 def wait_until_connected(node: Any, procs: dict[str, subprocess.Popen],
@@ -255,7 +312,7 @@ def wait_until_connected(node: Any, procs: dict[str, subprocess.Popen],
         spin_once(0.05)
         dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
         if dead:
-            raise GraphNotReadyError(f"nodes exited before the landing started: {dead}")
+            raise GraphNotReadyError(f"nodes exited before the landing started: {dead}", dead)
         extra = 1 if recording else 0  # the recorder subscribes everything too
         ready = (node.count_publishers("joint_commands") >= 1
                  and node.count_subscribers("joint_states") >= 2 + extra
@@ -312,11 +369,19 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     try:
         wait_until_connected(node, procs, timeout_s=60.0, recording=record is not None,
                              executor=executor)
-    except Exception:
-        stop_nodes(procs)
+    except Exception as exc:
+        if isinstance(exc, GraphNotReadyError) and exc.exited:
+            wait_started_or_exited(procs, log_dir)
+        codes = stop_nodes(procs)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+        if isinstance(exc, GraphNotReadyError) and exc.exited:
+            # the ones that stopped by themselves, also while the others were stopped
+            failed = {n: c for n, c in codes.items() if n in exc.exited or c not in _STOPPED_CODES}
+            raise GraphNotReadyError("\n  ".join(
+                ["nodes exited before the landing started:", *exit_report(failed, log_dir)]),
+                failed) from exc
         raise
     started = time.monotonic()
     limit = timeout_s if timeout_s is not None else 60.0 + 3.0 * duration / max(rtf, 0.05)
@@ -375,12 +440,10 @@ def run(args: argparse.Namespace) -> int:
             pass
         codes = stop_nodes(procs)
         print(f"rlg launch: exit codes {codes}", file=sys.stderr)
-        for name, code in codes.items():
-            if code not in (0, -2):  # say why, from the node's own last words
-                lines = (log_dir / f"{name}.log").read_text(errors="replace").strip().splitlines()
-                print(f"rlg launch: {name} exited with {code}: "
-                      f"{lines[-1] if lines else '(no output)'}", file=sys.stderr)
-        return 0 if all(c in (0, -2) for c in codes.values()) else 1
+        failed = {name: code for name, code in codes.items() if code not in (0, -2)}
+        for line in exit_report(failed, log_dir):  # say why, in the node's own words
+            print(f"rlg launch: {line}", file=sys.stderr)
+        return 0 if not failed else 1
     duration = args.duration if args.duration is not None else params.scenario.duration
     bag = args.record
     if args.out is not None and bag is None:
@@ -388,8 +451,12 @@ def run(args: argparse.Namespace) -> int:
         if bag.exists():  # the output directory's own bag, from an earlier run
             shutil.rmtree(bag)
         args.out.mkdir(parents=True, exist_ok=True)
-    series, wall, codes = run_sim_graph(Path(params_file), duration, args.real_time_factor,
-                                        log_dir, record=bag, lockstep=not args.no_lockstep)
+    try:
+        series, wall, codes = run_sim_graph(Path(params_file), duration, args.real_time_factor,
+                                            log_dir, record=bag, lockstep=not args.no_lockstep)
+    except GraphNotReadyError as exc:
+        print(f"rlg launch: {exc}", file=sys.stderr)
+        return 1
     summary = summarize(series, params, duration, wall)
     summary["exit_codes"] = codes
     if bag is not None:
