@@ -5,7 +5,8 @@ Jazzy writes), written and read with the ``rosbags`` library; a bag whose writer
 ``metadata.yaml``, no MCAP summary) is recovered with the ``mcap`` library's stream reader.
 One module per job, their public names re-exported here:
 
-- :mod:`.format`: what they share: :class:`BagError`, :func:`mcap_path`, the type store.
+- :mod:`.format`: what they share: :class:`BagError` (:class:`BagWriteError` when the
+  filesystem refuses a write), :func:`mcap_path`, the type store.
 - :mod:`.writing`: :class:`BagWriter`, rosbags' writer plus a :meth:`BagWriter.flush` that
   closes the pending MCAP chunk and syncs it to disk, so a killed recorder loses at most one
   flush period; :func:`qos_from_rclpy`.
@@ -23,7 +24,7 @@ metres, efforts N m.
 """
 
 from .comparing import LEVEL_TOLERANCE_RAD, SIGNALS, compare, lag_by_xcorr, settle_time, to_trace
-from .format import BagError, mcap_path
+from .format import BagError, BagWriteError, mcap_path
 from .reading import BagInfo, LandingSignals, bag_info, iter_messages, read_landing
 from .repairing import RepairReport, repair, scan_counts
 from .writing import MAX_CHUNK_BYTES, BagWriter, qos_from_rclpy
@@ -33,6 +34,7 @@ __all__ = [
     "MAX_CHUNK_BYTES",
     "SIGNALS",
     "BagError",
+    "BagWriteError",
     "BagInfo",
     "BagWriter",
     "LandingSignals",

@@ -15,6 +15,10 @@ class BagError(RuntimeError):
     """A bag cannot be written, read or repaired; the message names the bag and the reason."""
 
 
+class BagWriteError(BagError):
+    """The filesystem refused a write (a full disk, say): nothing wrong with the bag itself."""
+
+
 _TYPESTORE = None
 
 

@@ -52,13 +52,13 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_repair(args: argparse.Namespace) -> int:
-    from rlg_nodes.bags import BagError, repair
+    from rlg_nodes.bags import BagError, BagWriteError, repair
 
     try:
         report = repair(args.bag, keep_damaged=not args.discard_damaged)
-    except BagError as exc:
+    except BagError as exc:  # one line; a full disk is 1 (as for bag_recorder), a bad bag 2
         print(f"rlg bag repair: {exc}", file=sys.stderr)
-        return 2
+        return 1 if isinstance(exc, BagWriteError) else 2
     total = sum(report.counts.values())
     if args.json:
         print(json.dumps({"path": str(report.path), "counts": report.counts,
