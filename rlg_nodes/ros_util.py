@@ -313,13 +313,16 @@ def _init_holding_stderr(args: list[str] | None) -> None:
         os.dup2(held.fileno(), 2)
         try:
             rclpy.init(args=args)
+        except _rclpy.RCLError:
+            held.truncate(0)  # rcl's own line about it: the caller says it all in one
+            raise
         finally:
             os.dup2(saved, 2)
             os.close(saved)
-        held.seek(0)
-        text = held.read()
-    if text:
-        os.write(2, text)
+            held.seek(0)
+            text = held.read()
+            if text:  # anything else (warnings of a good start) is passed on
+                os.write(2, text)
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,

@@ -29,7 +29,7 @@ def test_exit_report_reads_each_nodes_log(tmp_path):
     (tmp_path / "a.log").write_text("[FATAL] [1.1] [a]: cannot start: why\n")
     assert exit_report({"a": 2, "b": 1}, tmp_path) == [
         "a exited with 2: [FATAL] [1.1] [a]: cannot start: why",
-        "b exited with 1: (no log: No such file or directory)"]
+        "b exited with 1: (no output)"]
 
 
 def test_a_launch_whose_nodes_refuse_their_parameters_shows_why(ros_env, tmp_path):

@@ -116,14 +116,15 @@ def repair(bag: Path, keep_damaged: bool = True) -> RepairReport:
         cause = exc if isinstance(exc, OSError) else exc.__cause__
         if not isinstance(cause, OSError):
             raise
-        raise BagWriteError(write_failure(bag, f"write the repaired copy in {tmp_parent}", cause,
-                                     tmp_parent.parent, src.stat().st_size)) from exc
+        raise BagWriteError(write_failure(bag, f"write the repaired copy in {tmp_parent}",
+                                          cause, tmp_parent.parent,
+                                          src.stat().st_size)) from exc
     try:
         damaged = _swap_in(bag, src, new)
     except OSError as exc:
         shutil.rmtree(tmp_parent, ignore_errors=True)
         raise BagWriteError(write_failure(bag, f"move the repaired copy into {bag}", exc,
-                                     bag)) from exc
+                                          bag)) from exc
     shutil.rmtree(tmp_parent, ignore_errors=True)
     if not keep_damaged:
         damaged.unlink()

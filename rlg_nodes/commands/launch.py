@@ -107,14 +107,8 @@ def first_error_line(log_text: str) -> str:
 def exit_report(codes: dict[str, int], log_dir: Path) -> list[str]:
     """'NAME exited with CODE: first error line' for each node in `codes` (its log file is
     log_dir/NAME.log, as start_nodes writes it)."""
-    out = []
-    for name, code in codes.items():
-        try:
-            text = (log_dir / f"{name}.log").read_text(errors="replace")
-        except OSError as exc:
-            text = f"(no log: {exc.strerror})"
-        out.append(f"{name} exited with {code}: {first_error_line(text)}")
-    return out
+    return [f"{name} exited with {code}: {first_error_line(_read_log(log_dir, name))}"
+            for name, code in codes.items()]
 
 
 #: What run_node logs once a node has started (rlg_nodes.ros_util.run_node).
@@ -136,6 +130,7 @@ def wait_started_or_exited(procs: dict[str, subprocess.Popen], log_dir: Path,
 
 
 def _read_log(log_dir: Path, name: str) -> str:
+    """The node's log so far (start_nodes writes log_dir/NAME.log), "" if there is none."""
     try:
         return (log_dir / f"{name}.log").read_text(errors="replace")
     except OSError:
