@@ -116,7 +116,7 @@ READY_MARK = "]: ready ("
 
 
 def wait_started_or_exited(procs: dict[str, subprocess.Popen], log_dir: Path,
-                           timeout_s: float = 30.0) -> None:
+                           timeout_s: float = 60.0) -> None:
     """Wait until each node has exited or logged that it started (READY_MARK in its log), at
     most timeout_s: when one node fails at start-up, the others that fail too are then
     reported as well, not stopped while they start."""
