@@ -53,7 +53,9 @@ from rlg_sim.tilt_filter import (
     TiltEstimator,
 )
 
-PARAMS = node_params("imu_node")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "imu_node"
+PARAMS = node_params(NODE_NAME)
 
 _FILTER_KEYS = ("filter_q_angle_rad2_per_s", "filter_q_bias_rad2_per_s3", "filter_r_measure_rad2",
                 "filter_r_rate_hz", "filter_trust_full_below", "filter_trust_none_above")
@@ -64,7 +66,7 @@ class ImuNode(Node):
     """The MPU-6050 node; see the module docstring for topics and behaviour."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("imu_node", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.p = declare_parameters(self, PARAMS, self._on_change)
         why = self._cross_check(self.p)
         if why:
@@ -159,7 +161,8 @@ class ImuNode(Node):
             )
         except Mpu6050IOError as exc:
             self.last_error = str(exc)
-            self._warn(f"MPU-6050 not answering, retrying every {p['reconnect_period_s']} s: {exc}")
+            self._warn("not_answering", f"MPU-6050 not answering, retrying every "
+                       f"{p['reconnect_period_s']} s: {exc}")
             self._next_connect = time.monotonic() + p["reconnect_period_s"]
             return False
         self.get_logger().info(
@@ -199,8 +202,10 @@ class ImuNode(Node):
 
     # -- the sample timer ---------------------------------------------------------------
 
-    def _warn(self, text: str) -> None:
-        self._bus_warn.warning("bus", text)  # throttled: a failing bus must not flood the log
+    def _warn(self, reason: str, text: str) -> None:
+        """A bus warning, throttled per reason (not_answering, who_am_i, frozen, read_failed):
+        a failing bus must not flood the log, nor one kind of failure hide another."""
+        self._bus_warn.warning("bus", text, reason=reason)
 
     def _tick(self) -> None:
         now = time.monotonic()
@@ -210,7 +215,7 @@ class ImuNode(Node):
                     self._connect()
                 except WhoAmIError as exc:
                     self.last_error = str(exc)
-                    self._warn(str(exc))
+                    self._warn("who_am_i", str(exc))
                     self._next_connect = now + self.p["reconnect_period_s"]
             return
         try:
@@ -218,12 +223,12 @@ class ImuNode(Node):
         except SensorFrozenError as exc:
             self.frozen_reads += 1
             self.last_error = str(exc)
-            self._warn(str(exc))
+            self._warn("frozen", str(exc))
             return
         except Mpu6050Error as exc:
             self.read_failures += 1
             self.last_error = str(exc)
-            self._warn(f"IMU read failed (will retry): {exc}")
+            self._warn("read_failed", f"IMU read failed (will retry): {exc}")
             return
         stamp = self.get_clock().now().to_msg()
         accel = self.mounting.to_body(s.accel)
@@ -410,7 +415,7 @@ class ImuNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(ImuNode, args))
+    sys.exit(run_node(ImuNode, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":

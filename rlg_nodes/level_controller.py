@@ -59,7 +59,16 @@ HIPS = ("left_hip", "right_hip")
 STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m",
                 "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active", "clamped")
 
-PARAMS = node_params("level_controller")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "level_controller"
+PARAMS = node_params(NODE_NAME)
+
+#: Why an imu/data sample was refused (each kind is throttled and counted on its own).
+IMU_REFUSAL_REASONS = ("orientation_non_finite", "orientation_norm", "stamp_order",
+                       "stamp_future", "rate_non_finite")
+#: Why a joint_states message was refused (pi_rate_load reads the hip efforts from it).
+JS_REFUSAL_REASONS = ("duplicate_joints", "missing_joints", "effort_count", "non_finite",
+                      "stamp_future")
 
 
 def roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -69,7 +78,7 @@ def roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
 
 class LevelControllerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("level_controller", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
         p = self.p
         self.leg = LegParams(m1=0.0, m2=0.0, L1=p["leg.l1_m"], L2=p["leg.l2_m"], g=0.0)
@@ -183,25 +192,27 @@ class LevelControllerNode(Node):
             self.timer = self.create_timer(1.0 / self.p["rate_hz"], self._tick)
         return None
 
-    def _refuse(self, why: str, reason: str = "imu") -> None:
+    def _refuse(self, reason: str, why: str) -> None:
+        """Count and warn (throttled per reason, one of IMU_REFUSAL_REASONS)."""
         self.refused += 1
-        self.warn.warning(f"refused_{reason}", f"imu/data refused: {why}")
+        self.warn.warning("refused", f"imu/data refused: {why}", reason=reason)
 
     def _on_imu(self, msg: Imu) -> None:
         q = msg.orientation
         values = (q.x, q.y, q.z, q.w)
         if not all(math.isfinite(v) for v in values):
-            return self._refuse(f"orientation {values} is not finite")
+            return self._refuse("orientation_non_finite", f"orientation {values} is not finite")
         norm = math.sqrt(sum(v * v for v in values))
         if abs(norm - 1.0) > 0.01:
-            return self._refuse(f"orientation norm {norm:.4f}: expected a unit quaternion")
+            return self._refuse("orientation_norm",
+                                f"orientation norm {norm:.4f}: expected a unit quaternion")
         stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
         late = self.imu_stamps.check(stamp, self._now())
         if late is not None:
-            return self._refuse(late.message, late.reason)
+            return self._refuse(late.reason, late.message)
         rate = msg.angular_velocity.x  # REP 103: about x, the roll axis
         if not math.isfinite(rate):
-            return self._refuse(f"angular_velocity.x {rate!r} is not finite")
+            return self._refuse("rate_non_finite", f"angular_velocity.x {rate!r} is not finite")
         self.imu_stamps.accept(stamp)
         self.roll = roll_from_quaternion(*values)
         self.roll_rate[0] = rate
@@ -268,16 +279,17 @@ class LevelControllerNode(Node):
     def _on_joint_states(self, msg: JointState) -> None:
         index = joint_index(msg.name, HIPS)
         if isinstance(index, Refusal):
-            return self._refuse_js(index.message)
+            return self._refuse_js(index.reason, index.message)
         if len(msg.effort) != len(msg.name):
-            return self._refuse_js(f"{len(msg.name)} names but {len(msg.effort)} efforts")
+            return self._refuse_js("effort_count",
+                                   f"{len(msg.name)} names but {len(msg.effort)} efforts")
         effort = [msg.effort[index[n]] for n in HIPS]
         if not all(math.isfinite(e) for e in effort):
-            return self._refuse_js(f"hip efforts {effort} are not finite")
+            return self._refuse_js("non_finite", f"hip efforts {effort} are not finite")
         stamp = stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
         ahead = self.other_stamps.check(stamp, self._now())
         if ahead is not None:
-            return self._refuse_js(ahead.message)
+            return self._refuse_js(ahead.reason, ahead.message)
         self.hip_effort = np.array([effort])
         self._fallback_update(msg, stamp)
         self.js_stamp = max(stamp, self.js_stamp if self.js_stamp is not None else stamp)
@@ -306,9 +318,10 @@ class LevelControllerNode(Node):
                 f"(its touchdown/state {self.detector_lag():.3f} s behind joint_states); "
                 "level controller on")
 
-    def _refuse_js(self, why: str) -> None:
+    def _refuse_js(self, reason: str, why: str) -> None:
+        """Count and warn (throttled per reason, one of JS_REFUSAL_REASONS)."""
         self.js_refused += 1
-        self.warn.warning("refused_js", f"joint_states refused: {why}")
+        self.warn.warning("refused_js", f"joint_states refused: {why}", reason=reason)
 
     def _on_touchdown(self, msg: Bool) -> None:
         if msg.data and self.p["engage_on_touchdown"] and not self.lc.active[0]:
@@ -417,7 +430,7 @@ class LevelControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(LevelControllerNode, args))
+    sys.exit(run_node(LevelControllerNode, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":

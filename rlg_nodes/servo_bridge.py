@@ -58,14 +58,16 @@ JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 _N = len(JOINT_NAMES)
 
 
-PARAMS = node_params("servo_bridge")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "servo_bridge"
+PARAMS = node_params(NODE_NAME)
 
 
 class ServoBridge(Node):
     """The ROS shell around DynamixelBus + Supervisor."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("servo_bridge", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.warn = ThrottledLog(self.get_logger())
         p = declare_parameters(self, PARAMS, self._on_change)
         self.p = p
@@ -243,12 +245,14 @@ class ServoBridge(Node):
                                  self.get_clock().now().nanoseconds * 1e-9)
         if late is not None:
             self.stamp_refused += 1
-            self.warn.warning(f"refused_{late.reason}", f"joint_commands refused: {late.message}")
+            self.warn.warning("refused", f"joint_commands refused: {late.message}",
+                              reason=late.reason)
             return
         outcome = self.sup.command(list(msg.name), list(msg.position), list(msg.velocity),
                                    self._now())
         if not outcome.accepted:
-            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}")
+            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}",
+                              reason=outcome.kind)  # each kind throttled and counted alone
         elif outcome.clamped:
             what = ", ".join(f"{n} {want:+.3f} -> {got:+.3f} rad"
                              for n, want, got in outcome.clamped)
@@ -391,7 +395,7 @@ class ServoBridge(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(ServoBridge, args)
+    return run_node(ServoBridge, args, name=NODE_NAME)
 
 
 if __name__ == "__main__":

@@ -78,7 +78,8 @@ from rlg_sim.plant import JOINT_NAMES, LEGS
 
 #: sim_plant's own parameters (the model's follow them in PARAMS).
 NODE_PARAMS = tuple(SIM_PLANT_NODE.values())
-PARAMS = node_params("sim_plant")
+NODE_NAME = "sim_plant"
+PARAMS = node_params(NODE_NAME)
 
 
 def _stamp(t: float) -> Any:
@@ -88,7 +89,7 @@ def _stamp(t: float) -> Any:
 
 class SimPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("sim_plant", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.warn = ThrottledLog(self.get_logger())
         if self.get_parameter("use_sim_time").value:
             raise StartupError("sim_plant is the clock source: run it without use_sim_time")
@@ -239,12 +240,11 @@ class SimPlant(Node):
     def _on_command(self, msg: JointState) -> None:
         stamp = msg.header.stamp
         self.answers.command_received((stamp.sec, stamp.nanosec), time.monotonic())
-        stale = self.gear.stamp_refused
         outcome = self.gear.command(msg.name, msg.position, msg.velocity,
                                     stamp_seconds(stamp.sec, stamp.nanosec))
-        if not outcome.accepted:  # throttled per reason: the stamp's, or the command's
-            key = "refused_stamp" if self.gear.stamp_refused > stale else "refused"
-            self.warn.warning(key, f"joint_commands refused: {outcome.reason}")
+        if not outcome.accepted:  # each kind throttled and counted alone
+            self.warn.warning("refused", f"joint_commands refused: {outcome.reason}",
+                              reason=outcome.kind)
         elif outcome.clamped:
             self.warn.warning("clamped", f"joint_commands clamped: {outcome.clamped}")
 
@@ -359,7 +359,7 @@ class SimPlant(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(SimPlant, args))
+    sys.exit(run_node(SimPlant, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":

@@ -45,7 +45,9 @@ from rlg_sim.touchdown import TouchdownDetector
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-PARAMS = node_params("touchdown_detector")
+#: The node's name (its logger's too, also for a start-up failure before it exists).
+NODE_NAME = "touchdown_detector"
+PARAMS = node_params(NODE_NAME)
 
 #: touchdown/state (std_msgs/Float64MultiArray, one per accepted joint_states): the stamp of
 #: the joint_states it has processed (sec, nanosec, exact in doubles) and the state after it.
@@ -66,7 +68,7 @@ def _thresholds(values: dict[str, Any]) -> str | None:
 
 class TouchdownDetectorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("touchdown_detector", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         self.warn = ThrottledLog(self.get_logger())
         self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
         why = _thresholds(self.p)
@@ -131,7 +133,9 @@ class TouchdownDetectorNode(Node):
     def _refuse(self, refusal: Refusal) -> None:
         self.refused += 1
         self.refusals[refusal.reason] += 1
-        self.warn.warning(f"refused_{refusal.reason}", f"joint_states refused: {refusal.message}")
+        # throttled per reason: a flood of one kind must not hide or count another
+        self.warn.warning("refused", f"joint_states refused: {refusal.message}",
+                          reason=refusal.reason)
 
     def _check(self, msg: JointState) -> Refusal | list[float]:
         """The efforts [N m] in JOINT_NAMES order, or why the message is refused."""
@@ -217,7 +221,7 @@ class TouchdownDetectorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run_node(TouchdownDetectorNode, args))
+    sys.exit(run_node(TouchdownDetectorNode, args, name=NODE_NAME))
 
 
 if __name__ == "__main__":

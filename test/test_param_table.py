@@ -38,7 +38,8 @@ def test_each_node_declares_its_section_and_the_shared_keys_it_reads():
     lc = {d.name for d in node_params("level_controller")}
     assert {"level_controller.kp_m_per_rad", "level_controller.law", "posture.foot_y_m",
             "leg.l1_m", "rate_hz", "trigger"} <= lc
-    assert "touchdown.debounce_s" not in lc and "ground.mu_static" not in lc
+    # the detector's thresholds: the controller's fallback detector reads them too
+    assert "touchdown.debounce_s" in lc and "ground.mu_static" not in lc
     td = {d.name for d in node_params("touchdown_detector")}
     assert {"touchdown.effort_threshold_nm", "watch_knees"} <= td
     # sim_plant runs the whole model, so it declares every model key

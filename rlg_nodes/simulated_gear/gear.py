@@ -155,7 +155,7 @@ class SimulatedGear:
         late = self.stamps.check(stamp, self.t)
         if late is not None:
             self.stamp_refused += 1
-            return CommandOutcome(False, late.message)
+            return CommandOutcome(False, late.message, kind=late.reason)
         return self.sup.command(list(names), list(positions), list(velocities), self.t)
 
     def set_command_timeout(self, seconds: float) -> None:
