@@ -1,10 +1,12 @@
 """The shared parameter declaration: ranges enforced at start and on set, old value kept."""
 
 import math
+import signal
 import time
 
 import pytest
 import rclpy
+from nodeproc import start
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.exceptions import ParameterNotDeclaredException
@@ -285,3 +287,24 @@ def test_a_float_for_an_integer_is_still_refused(context):
     with pytest.raises(StartupError, match="count"):
         declare_parameters(node, FLOATS)
     node.destroy_node()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_the_spin_between_callbacks_without_a_traceback(ros_env, tmp_path,
+                                                                       signum):
+    """sim_plant as fast as it goes (real_time_factor 0: it is almost always inside its
+    timer callback, publishing) stops cleanly on a signal: exit 0, nothing FATAL. With
+    rclpy's own handlers the context went down under the callback and its next publish
+    logged a FATAL traceback (about half of the stops at real time)."""
+    proc = start("rlg_nodes.sim_plant", ros_env, tmp_path, "sim_plant",
+                 overrides={"real_time_factor": 0.0})
+    log = tmp_path / "sim_plant.log"
+    deadline = time.monotonic() + 120.0
+    while "ready" not in log.read_text() and time.monotonic() < deadline:
+        assert proc.poll() is None, log.read_text()
+        time.sleep(0.05)
+    time.sleep(0.5)  # simulating flat out
+    proc.send_signal(signum)
+    assert proc.wait(60) == 0, log.read_text()
+    text = log.read_text()
+    assert "FATAL" not in text and "Traceback" not in text, text
