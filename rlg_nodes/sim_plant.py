@@ -104,8 +104,8 @@ class SimPlant(Node):
         config = p["config_file"] or None
         try:
             imu_options = imu_options_from_config(config)
-            servo_cal = ax.JointMap.from_parameters(JOINT_NAMES,
-                                                    section_values(config, "servo_bridge"))
+            self.servo_cal = servo_cal = ax.JointMap.from_parameters(
+                JOINT_NAMES, section_values(config, "servo_bridge"))
         except (OSError, ConfigError, ValueError) as exc:
             raise StartupError(f"config_file {p['config_file']!r}: {exc}") from exc
         self.imu_rate_hz = float(p["imu_rate_hz"] or imu_options.pop("rate_hz", 200.0))

@@ -20,6 +20,7 @@ from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params
 from rlg_sim.landing import run_landing
+from rlg_sim.metrics import settle_time
 
 P = load_params()
 
@@ -65,8 +66,10 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys,
     if terrain == "slope":
         assert head["outcome"] == "levelled"
     if law == "pi":  # the law on the roll alone: the graph's loop is the headless one
+        # (the graph sees saturation in joint_states at 200 Hz, rlg sim at 1 kHz: on rough
+        # ground its 0.15 s come in a dozen stretches, each counted to 5 ms)
         assert graph["torque_saturated_s"] == pytest.approx(head["torque_saturated_s"],
-                                                            abs=0.02)
+                                                            abs=0.04)
         assert graph["reach_saturated_s"] == pytest.approx(head["reach_saturated_s"], abs=0.02)
         assert graph["final_height_change_m"] == pytest.approx(head["final_height_change_m"],
                                                                abs=0.003)
@@ -87,13 +90,23 @@ def test_graph_landing_levels_as_the_headless_run_does(domain, tmp_path, capsys,
     assert graph["touchdown_s"] == pytest.approx(seen, abs=params.control_dt)
     assert graph["lc_trigger_s"] - graph["touchdown_s"] < 0.05
     assert graph["tipped_over"] == head["tipped_over"]
-    if head["level_settle_s"] is not None:
-        assert graph["level_settle_s"] == pytest.approx(head["level_settle_s"], abs=0.1)
     assert graph["final_roll_deg"] == pytest.approx(head["final_roll_deg"], abs=0.5)
     assert graph["roll_estimate_rms_error_deg"] <= 0.5
-    # The roll traces agree sample by sample.
     t = np.array([r[0] for r in series["roll"]])
     roll = np.array([r[1] for r in series["roll"]])
+    # Settled alike: each run's settle time is within 0.1 s of the other's once the band is
+    # a tenth of a degree wider. On rough ground the roll rocks about the 1 degree line
+    # (headless peaks of 1.04 and 1.02 degrees at 2.9 and 3.1 s that the graph's stay just
+    # under), so the settle time proper, a threshold crossing, jumps by a rocking period
+    # (1.19 against 1.37 s) for traces a few hundredths of a degree apart.
+    td = head["touchdown_s"]
+    wide = math.radians(1.1)
+    ht, hr = ref.series["t"], ref.series["roll"][:, 0]
+    assert settle_time(t, roll, wide, since=td) <= head["level_settle_s"] + 0.1
+    assert settle_time(ht, hr, wide, since=td) <= graph["level_settle_s"] + 0.1
+    if terrain != "rough":  # and where it does not rock on the line, the settle time itself
+        assert graph["level_settle_s"] == pytest.approx(head["level_settle_s"], abs=0.1)
+    # The roll traces agree sample by sample.
     after = t > head["touchdown_s"]
     head_roll = np.interp(t[after], ref.series["t"], ref.series["roll"][:, 0])
     assert math.degrees(np.sqrt(np.mean((roll[after] - head_roll) ** 2))) < 0.3

@@ -119,14 +119,14 @@ def test_the_imu_and_servos_are_built_from_the_files_sections(ros_env, monkeypat
             rclpy.parameter.Parameter("autostart", value=False)])
         assert node.gear.imu.driver.accel_range_g == 16 and node.imu_rate_hz == 100.0
         # the servos are servo_bridge's, as the same file calibrates them
-        assert [c.lower_rad for c in node.joint_map.joints] == [1.3, -2.5, 1.3, -2.5]
+        assert [c.lower_rad for c in node.gear.joint_map.joints] == [1.3, -2.5, 1.3, -2.5]
         assert node.servo_cal.servo_ids == [5, 6, 7, 8]
         assert node.steps_per_tick == round(node.params.control_rate_hz / 100.0)
         node.destroy_node()
         default = SimPlant(context=ctx, parameter_overrides=[
             rclpy.parameter.Parameter("autostart", value=False)])
         assert default.gear.imu.driver.accel_range_g == 8 and default.imu_rate_hz == 200.0
-        assert [c.lower_rad for c in default.joint_map.joints] == [1.2, -2.6, 1.2, -2.6]
+        assert [c.lower_rad for c in default.gear.joint_map.joints] == [1.2, -2.6, 1.2, -2.6]
         default.destroy_node()
         with pytest.raises(Exception, match="config_file"):
             SimPlant(context=ctx, parameter_overrides=[

@@ -145,8 +145,8 @@ def test_missing_joints_and_backward_stamps_are_refused(detector):
     det.wait_connected()
     t = det.feed(5.0, 0.3, FLIGHT)
     # Big efforts, but from a message without the right legs, or stamped in the past.
-    det.feed(t, 0.1, [2.0, 2.0], names=["left_hip", "left_knee"])
-    det.feed(1.0, 0.1, [2.0, 2.0, 2.0, 2.0])
+    det.feed(t, 0.1, [1.5, 1.5], names=["left_hip", "left_knee"])
+    det.feed(1.0, 0.1, [1.5, 1.5, 1.5, 1.5])
     # Every message reached the node and each bad one was refused for its reason.
     assert det.count("joint_states_received") == 100
     assert det.count("joint_states_accepted") == 60
