@@ -40,7 +40,9 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 JOINTS = ["left_hip", "left_knee", "right_hip", "right_knee"]
 LC_LABELS = ["error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m",
              "left_foot_y_m", "right_foot_x_m", "right_foot_y_m", "active"]
-RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: A writer keeps every message of a test's stream until acknowledged (KEEP_LAST drops the
+#: oldest unacknowledged one when full): deeper than the longest stream (2000).
+RELIABLE = QoSProfile(depth=4000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BEST_EFFORT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)

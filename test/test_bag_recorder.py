@@ -46,8 +46,16 @@ def _read_all(bag: Path) -> dict[str, list]:
 
 
 def test_records_1khz_streams_completely(ros_env, tmp_path):
-    """At 1 kHz on a reliable and a best-effort topic every published message is in the bag."""
-    rec = start_recorder(ros_env, tmp_path, "khz")
+    """At 1 kHz on a reliable and a best-effort topic every published message is in the bag
+    (with a queue for the whole stream: the property is no loss short of the queue bound).
+
+    With the default queue_depth of 1000 per topic a flaky-hunt run (two CPU hogs and the
+    other test worker on 2 cores) lost 9 of 2000 reliable joint_states: the recorder's
+    Python side got too little CPU to take 2 kHz as it came, fell more than 1000 messages
+    behind, and a history of 1000 (the reader's, or the test writer's until acknowledged)
+    dropped the oldest, as KEEP_LAST does. That is the documented bound (queue_depth), not a
+    loss this test is about; both histories now hold the whole stream."""
+    rec = start_recorder(ros_env, tmp_path, "khz", "queue_depth:=4000")
     bag = tmp_path / "khz"
     wait_for_file(mcap_path(bag), rec)
     started_ns = time.time_ns()
