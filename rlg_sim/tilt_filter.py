@@ -1,11 +1,16 @@
 """Roll and pitch from an accelerometer and a gyroscope: the classic 2-state Kalman filter.
 
-One filterpy KalmanFilter per tilt axis, state x = [angle (rad), gyro bias (rad/s)]:
+Per tilt axis, state [angle (rad), gyro bias (rad/s)]:
 
     angle_k = angle_{k-1} + dt (rate_k - bias_{k-1}),   bias_k = bias_{k-1}
     F = [[1, -dt], [0, 1]],  B = [[dt], [0]],  u = rate (rad/s),  H = [[1, 0]]
     Q = diag(q_angle dt, q_bias dt),  z = accelerometer angle,  R = r_measure / trust
     (R = r_measure (r_rate_hz dt)^-1 / trust with r_rate_hz set)
+
+Both axes run in one filterpy KalmanFilter of 4 states, x = [roll, roll bias, pitch, pitch
+bias], whose F, B, Q, H and R are block diagonal: the two blocks never couple (P stays block
+diagonal), so it computes exactly what two 2-state filters would, in half the calls (a
+filterpy call costs more than its arithmetic at this size).
 
 Axes are REP 103 body axes (x forward, y left, z up). The accelerometer angles are
 roll = atan2(ay, az) and pitch = atan2(-ax, sqrt(ay^2 + az^2)) (ZYX Euler angles, yaw = 0).
@@ -63,8 +68,13 @@ def accel_trust(accel_norm: float, gravity: float, full_below: float, none_above
     return (none_above - e) / (none_above - full_below)
 
 
-def _inverse_1x1(s: np.ndarray) -> np.ndarray:
-    return 1.0 / s
+def _inverse_diagonal(s: np.ndarray) -> np.ndarray:
+    """Inverse of the innovation covariance S (2x2), which is diagonal here: the roll and
+    pitch blocks of P, H and R never couple."""
+    inverse = np.zeros((2, 2))
+    inverse[0, 0] = 1.0 / s[0, 0]
+    inverse[1, 1] = 1.0 / s[1, 1]
+    return inverse
 
 
 def wrap_angle(a: float) -> float:
@@ -120,17 +130,18 @@ class TiltEstimator:
         self.trust_full_below = float(trust_full_below)
         self.trust_none_above = float(trust_none_above)
         self.initial_bias_std_rad_s = float(initial_bias_std_rad_s)
-        self.roll_filter = self._make_filter()
-        self.pitch_filter = self._make_filter()
+        self.kf = self._make_filter()
+        self._u = np.zeros((2, 1))  # the Euler-angle rates, (roll, pitch)
+        self._z = np.zeros((2, 1))  # the accelerometer angles, relative to the prediction
         self.reset()
 
     @staticmethod
     def _make_filter() -> KalmanFilter:
-        kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
-        kf.H = np.array([[1.0, 0.0]])
-        # S is 1x1: its inverse is a division (numpy.linalg.inv costs more than the rest of
-        # the update); filterpy exposes `inv` to be replaced for exactly this.
-        kf.inv = _inverse_1x1
+        kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
+        kf.H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+        # S is diagonal: its inverse is two divisions (numpy.linalg.inv costs more than the
+        # rest of the update); filterpy exposes `inv` to be replaced for exactly this.
+        kf.inv = _inverse_diagonal
         return kf
 
     def set_noise(self, q_angle: float, q_bias: float, r_measure: float) -> None:
@@ -139,8 +150,9 @@ class TiltEstimator:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r}: expected a finite value > 0")
         self.q_angle, self.q_bias, self.r_measure = float(q_angle), float(q_bias), float(r_measure)
-        self._dt = -1.0  # rebuild F, B, Q on the next step
-        self._R = np.empty((1, 1))
+        self._dt = -1.0  # F, B, Q (block diagonal, 4x4, 4x2, 4x4) set on the next step
+        self._F, self._B, self._Q = np.eye(4), np.zeros((4, 2)), np.zeros((4, 4))
+        self._R = np.zeros((2, 2))
 
     def reset(self) -> None:
         """Forget the state; the next update starts from the accelerometer angle."""
@@ -148,9 +160,12 @@ class TiltEstimator:
         self.trust = 0.0
         self.updates = 0
         self.rejected_measurements = 0
-        for kf in (self.roll_filter, self.pitch_filter):
-            kf.x = np.zeros((2, 1))
-            kf.P = np.diag([1.0, self.initial_bias_std_rad_s ** 2 + 1e-12])
+        self.kf.x = np.zeros((4, 1))
+        self.kf.P = self._prior(1.0)
+
+    def _prior(self, angle_variance_rad2: float) -> np.ndarray:
+        bias_variance = self.initial_bias_std_rad_s ** 2 + 1e-12
+        return np.diag([angle_variance_rad2, bias_variance, angle_variance_rad2, bias_variance])
 
     def start(self, accel: Sequence[float], angle_variance_rad2: float | None = None) -> None:
         """Start (or restart) at the angles of a specific force (3,) m/s^2 in body axes, e.g.
@@ -158,16 +173,19 @@ class TiltEstimator:
         default r_measure). The bias starts at 0 with variance initial_bias_std_rad_s^2."""
         roll_z, pitch_z = accel_roll_pitch(float(accel[0]), float(accel[1]), float(accel[2]))
         p0 = self.r_measure if angle_variance_rad2 is None else float(angle_variance_rad2)
-        for kf, z in ((self.roll_filter, roll_z), (self.pitch_filter, pitch_z)):
-            kf.x = np.array([[z], [0.0]])
-            kf.P = np.diag([p0, self.initial_bias_std_rad_s ** 2 + 1e-12])
+        self.kf.x = np.array([[roll_z], [0.0], [pitch_z], [0.0]])
+        self.kf.P = self._prior(p0)
         self.initialized = True
 
     def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # Written in place: a sample's dt differs from the last in its last bits, and new
+        # arrays every sample would cost more than the filter's arithmetic.
         if dt != self._dt:
-            self._F = np.array([[1.0, -dt], [0.0, 1.0]])
-            self._B = np.array([[dt], [0.0]])
-            self._Q = np.diag([self.q_angle * dt, self.q_bias * dt])
+            F, B, Q = self._F, self._B, self._Q
+            F[0, 1] = F[2, 3] = -dt
+            B[0, 0] = B[2, 1] = dt
+            Q[0, 0] = Q[2, 2] = self.q_angle * dt
+            Q[1, 1] = Q[3, 3] = self.q_bias * dt
             self._dt = dt
         return self._F, self._B, self._Q
 
@@ -184,30 +202,33 @@ class TiltEstimator:
         roll_z, pitch_z = accel_roll_pitch(ax, ay, az)
         trust = accel_trust(norm, self.gravity_mps2, self.trust_full_below, self.trust_none_above)
         self.trust = trust
-        rf, pf = self.roll_filter, self.pitch_filter
+        kf = self.kf
         if not self.initialized:
             # start at the accelerometer angle; an untrusted first sample gets a wide prior
             self.start(accel, self.r_measure if trust > 0.0 else 0.1)
             return self.roll, self.pitch
-        roll, pitch = float(rf.x[0, 0]), float(pf.x[0, 0])
+        roll, pitch = float(kf.x[0, 0]), float(kf.x[2, 0])
         sr, cr = math.sin(roll), math.cos(roll)
         tp = math.tan(pitch)
-        roll_rate = wx + (sr * wy + cr * wz) * tp
-        pitch_rate = cr * wy - sr * wz
+        u = self._u
+        u[0, 0] = wx + (sr * wy + cr * wz) * tp  # roll rate
+        u[1, 0] = cr * wy - sr * wz  # pitch rate
         F, B, Q = self._matrices(dt)
-        rf.predict(u=roll_rate, B=B, F=F, Q=Q)
-        pf.predict(u=pitch_rate, B=B, F=F, Q=Q)
+        kf.predict(u=u, B=B, F=F, Q=Q)
         if trust > 0.0:
             R = self._R
-            R[0, 0] = self.r_measure / trust
+            r = self.r_measure / trust
             if self.r_rate_hz is not None:
-                R[0, 0] /= self.r_rate_hz * dt
+                r /= self.r_rate_hz * dt
+            R[0, 0] = R[1, 1] = r
             # measure relative to the prediction so a +-pi crossing does not jump
-            rf.update(rf.x[0, 0] + wrap_angle(roll_z - rf.x[0, 0]), R=R)
-            pf.update(pf.x[0, 0] + wrap_angle(pitch_z - pf.x[0, 0]), R=R)
+            x, z = kf.x, self._z
+            z[0, 0] = x[0, 0] + wrap_angle(roll_z - x[0, 0])
+            z[1, 0] = x[2, 0] + wrap_angle(pitch_z - x[2, 0])
+            kf.update(z, R=R, H=kf.H)  # H given: z is already the (2, 1) column
         else:
             self.rejected_measurements += 1
-        rf.x[0, 0] = wrap_angle(rf.x[0, 0])
+        kf.x[0, 0] = wrap_angle(kf.x[0, 0])
         self.updates += 1
         return self.roll, self.pitch
 
@@ -216,35 +237,35 @@ class TiltEstimator:
     @property
     def roll(self) -> float:
         """Roll estimate, rad (rotation about body x)."""
-        return float(self.roll_filter.x[0, 0])
+        return float(self.kf.x[0, 0])
 
     @property
     def pitch(self) -> float:
         """Pitch estimate, rad (rotation about body y)."""
-        return float(self.pitch_filter.x[0, 0])
+        return float(self.kf.x[2, 0])
 
     @property
     def roll_rate_bias(self) -> float:
         """Estimated residual gyro bias on the roll rate, rad/s."""
-        return float(self.roll_filter.x[1, 0])
+        return float(self.kf.x[1, 0])
 
     @property
     def pitch_rate_bias(self) -> float:
         """Estimated residual gyro bias on the pitch rate, rad/s."""
-        return float(self.pitch_filter.x[1, 0])
+        return float(self.kf.x[3, 0])
 
     @property
     def roll_covariance(self) -> np.ndarray:
         """2x2 covariance of [roll (rad), roll-rate bias (rad/s)]."""
-        return self.roll_filter.P.copy()
+        return self.kf.P[0:2, 0:2].copy()
 
     @property
     def roll_variance(self) -> float:
-        return float(self.roll_filter.P[0, 0])
+        return float(self.kf.P[0, 0])
 
     @property
     def pitch_variance(self) -> float:
-        return float(self.pitch_filter.P[0, 0])
+        return float(self.kf.P[2, 2])
 
     yaw_observable = False
 

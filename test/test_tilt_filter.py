@@ -68,6 +68,47 @@ def test_one_step_is_the_textbook_filterpy_step():
     assert est.roll_covariance == pytest.approx(kf.P, abs=1e-15)
 
 
+def test_both_axes_are_two_textbook_filters_over_many_steps():
+    """The one 4-state filter is exactly two independent 2-state filters (roll, pitch),
+    with the gyro's Euler-angle rates taken from their own estimates, over a seeded run
+    with both axes tilting and a varying dt."""
+    rng = np.random.default_rng(7)
+    q_a, q_b, r, bias_std = 2e-6, 1e-7, 3e-4, 0.01
+    est = TiltEstimator(q_a, q_b, r, initial_bias_std_rad_s=bias_std)
+    est.update(specific_force(0.2, -0.1), (0.0, 0.0, 0.0), 0.005)  # starts at the angles
+    twins = []
+    for angle in (0.2, -0.1):
+        kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+        kf.x = np.array([[angle], [0.0]])
+        kf.P = np.diag([r, bias_std ** 2 + 1e-12])
+        kf.H = np.array([[1.0, 0.0]])
+        kf.R = np.array([[r]])
+        twins.append(kf)
+    for k in range(400):
+        dt = 0.005 * (1.0 + 0.2 * rng.uniform(-1.0, 1.0))
+        roll_true, pitch_true = 0.2 + 0.3 * math.sin(0.02 * k), -0.1 + 0.2 * math.cos(0.03 * k)
+        accel = np.add(specific_force(roll_true, pitch_true), rng.normal(0.0, ACCEL_STD, 3))
+        gyro = rng.normal(0.0, 0.3, 3)
+        est.update(accel, gyro, dt)
+        roll_kf, pitch_kf = twins
+        roll, pitch = roll_kf.x[0, 0], pitch_kf.x[0, 0]
+        rates = (gyro[0] + (math.sin(roll) * gyro[1] + math.cos(roll) * gyro[2])
+                 * math.tan(pitch), math.cos(roll) * gyro[1] - math.sin(roll) * gyro[2])
+        for kf, rate, z in zip(twins, rates, accel_roll_pitch(*accel), strict=True):
+            kf.F = np.array([[1.0, -dt], [0.0, 1.0]])
+            kf.B = np.array([[dt], [0.0]])
+            kf.Q = np.diag([q_a * dt, q_b * dt])
+            kf.predict(u=rate)
+            kf.update(z)
+    assert est.updates == 400
+    assert (est.roll, est.pitch) == pytest.approx(
+        (roll_kf.x[0, 0], pitch_kf.x[0, 0]), abs=1e-12)
+    assert (est.roll_rate_bias, est.pitch_rate_bias) == pytest.approx(
+        (roll_kf.x[1, 0], pitch_kf.x[1, 0]), abs=1e-12)
+    assert est.roll_covariance == pytest.approx(roll_kf.P, rel=1e-9)
+    assert est.pitch_variance == pytest.approx(pitch_kf.P[0, 0], rel=1e-9)
+
+
 def test_converges_on_stationary_data_with_an_unknown_gyro_bias():
     rng = np.random.default_rng(1)
     roll, pitch = 0.1, -0.05
