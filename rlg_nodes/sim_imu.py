@@ -172,7 +172,9 @@ class ImuRollSensor:
         import numpy as np
 
         if t + 1e-12 >= self._next_t:
-            force, rate = plant.imu_motion()
+            # Python floats: numpy scalars would carry through the emulator, the driver and
+            # the filter's scalar arithmetic at several times the cost.
+            force, rate = (a.tolist() for a in plant.imu_motion())
             # IMU time starts one period in, so the first sample has a positive dt.
             for i, imu in enumerate(self.imus):
                 sample, self.roll[i], _ = imu.step(t + self.period_s, force[i], rate[i])
