@@ -277,17 +277,24 @@ class Plant:
         The planar model has no forward motion, pitch or yaw: those components are zero.
         """
         s = self.state
-        f = s.acc + 1j * self.params.leg.g  # world, complex
-        c, sn = np.cos(s.roll), np.sin(s.roll)
         force = np.zeros((s.batch, 3))
-        force[:, 1] = -f.real * c + f.imag * sn  # body y (left) = (-cos roll, sin roll)
-        force[:, 2] = f.real * sn + f.imag * c  # body z (up) = (sin roll, cos roll)
         rate = np.zeros((s.batch, 3))
-        rate[:, 0] = s.roll_rate
+        _imu_motion(s.acc, s.roll, s.roll_rate, self.params.leg.g, force, rate)
         return force, rate
 
 
 # -- compiled kernels (numba): scalar code per entry and foot, no temporary arrays -----------
+@njit(cache=True)
+def _imu_motion(acc, roll, roll_rate, g, force, rate):  # pragma: no cover - compiled
+    """Plant.imu_motion into force and rate (B, 3): compiled, as the IMU asks every sample."""
+    for i in range(acc.shape[0]):
+        f = acc[i] + 1j * g  # specific force in the world, complex
+        c, sn = math.cos(roll[i]), math.sin(roll[i])
+        force[i, 1] = -f.real * c + f.imag * sn  # body y (left) = (-cos roll, sin roll)
+        force[i, 2] = f.real * sn + f.imag * c  # body z (up) = (sin roll, cos roll)
+        rate[i, 0] = roll_rate[i]
+
+
 @njit(cache=True)
 def foot_kinematics(q, qd, pos, vel, roll, roll_rate, hip, L1, L2):  # pragma: no cover
     """See Plant.kinematics (foot_point for every entry and leg)."""
@@ -300,7 +307,7 @@ def foot_kinematics(q, qd, pos, vel, roll, roll_rate, hip, L1, L2):  # pragma: n
     for i in range(q.shape[0]):
         rot = complex(math.cos(roll[i]), -math.sin(roll[i]))
         for leg in range(2):
-            foot_pos[i, leg], foot_vel[i, leg], r[i, leg], f[i, leg], k2[i, leg] = foot_point(
+            foot_pos[i, leg], foot_vel[i, leg], r[i, leg], f[i, leg], k2[i, leg], _ = foot_point(
                 q[i, leg, 0], q[i, leg, 1], qd[i, leg, 0], qd[i, leg, 1], pos[i], vel[i], rot,
                 roll_rate[i], hip[leg], MIRROR[leg], L1, L2)
     return foot_pos, foot_vel, r, f, k2
@@ -311,7 +318,7 @@ def foot_point(q1, q2, w1, w2, pos, vel, rot, roll_rate, hip, mirror, L1, L2):  
     """One foot: joint angles [rad] and rates [rad/s], the base's position and velocity
     (complex, world), rot = e^{-i roll}, roll rate, the hip's base-frame position and the
     leg's mirror sign. Returns (world position, world velocity, CoM-to-foot vector r (world),
-    hip-to-foot f and knee-to-foot k2 in the hip frame), eq. 7-8 as
+    hip-to-foot f and knee-to-foot k2 in the hip frame, e^{-i q2}), eq. 7-8 as
     f = L1 e^{-i t1} + L2 e^{-i t12}."""
     e1 = complex(math.cos(q1), -math.sin(q1))
     e2 = complex(math.cos(q2), -math.sin(q2))
@@ -323,7 +330,7 @@ def foot_point(q1, q2, w1, w2, pos, vel, rot, roll_rate, hip, mirror, L1, L2):  
     b = hip + complex(mirror * f.real, f.imag)
     db = complex(mirror * df.real, df.imag)
     r = b * rot
-    return pos + r, vel - 1j * roll_rate * r + db * rot, r, f, k2
+    return pos + r, vel - 1j * roll_rate * r + db * rot, r, f, k2, e2
 
 
 @njit(cache=True)
@@ -339,24 +346,26 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
     L1, L2, m1, m2, g = mo.L1, mo.L2, mo.m1, mo.m2, mo.g
     D = mo.kd * h + mo.kp * h * h
     step_cols = tr.step_x.shape[1]
-    force = np.empty(2, dtype=np.complex128)
-    r = np.empty(2, dtype=np.complex128)
-    f = np.empty(2, dtype=np.complex128)
-    k2 = np.empty(2, dtype=np.complex128)
     for i in range(s.q.shape[0]):
         rot = complex(math.cos(s.roll[i]), -math.sin(s.roll[i]))  # e^{-i roll}
+        unrot = rot.conjugate()
+        # Apparent gravity in the base frame (the base's acceleration of the last step).
+        gb = (-1j * g - s.acc[i]) * unrot
         total = 0j
         moment_ccw = 0.0
+        # Leg by leg: each foot's force acts on its own leg's joints and, summed, on the
+        # base; the base moves after both (no leg sees the other's update).
         for leg in range(2):
             # Foot, ground contact (eq. 15-24) in ground coordinates, back to the world.
-            foot, fvel, r[leg], f[leg], k2[leg] = foot_point(
+            mirror = MIRROR[leg]
+            foot, fvel, r, fl, kl, e2 = foot_point(
                 s.q[i, leg, 0], s.q[i, leg, 1], s.qd[i, leg, 0], s.qd[i, leg, 1], s.pos[i],
-                s.vel[i], rot, s.roll_rate[i], mo.hip[leg], MIRROR[leg], L1, L2)
+                s.vel[i], rot, s.roll_rate[i], mo.hip[leg], mirror, L1, L2)
             col = leg if step_cols > 1 else 0
             line = tr.z0[i, leg] + tr.step_height[i, col] * (foot.real > tr.step_x[i, col])
             w, vw, to_world = ground_point(
                 foot, fvel, t, line, tr.to_ground[i, leg], tr.to_world[i, leg], tr.has_rough,
-                tr.rough_amp[i], tr.rough_k[i], tr.rough_phase[i], tr.has_deck,
+                tr.rough_amp, tr.rough_k, tr.rough_phase, i, tr.has_deck,
                 tr.deck_roll_amp[i, 0], tr.deck_roll_omega[i, 0], tr.deck_heave_amp[i, 0],
                 tr.deck_heave_omega[i, 0], tr.deck_depth[i, 0])
             (fn, ff, _, c.anchor[i, leg], c.anchored[i, leg], c.ever[i, leg],
@@ -364,43 +373,28 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
                 w.real, w.imag, vw.real, vw.imag, c.anchor[i, leg], c.anchored[i, leg],
                 c.ever[i, leg], c.first_anchor[i, leg], c.slip_path[i, leg], gr.k, gr.b,
                 gr.mu_s[i, 0], gr.mu_d[i, 0], gr.k_t, gr.b_t)
-            force[leg] = complex(ff, fn) * to_world
-            total += force[leg]
-            moment_ccw += (r[leg].conjugate() * force[leg]).imag  # r_x F_y - r_y F_x
+            force = complex(ff, fn) * to_world
+            total += force
+            moment_ccw += (r.conjugate() * force).imag  # r_x F_y - r_y F_x
             s.normal[i, leg] = fn
             s.friction[i, leg] = ff
             s.foot[i, leg] = foot
 
-        # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
-        a_base = (total + 1j * (thrust[i] - mo.mass * g)) / mo.mass
-        roll_acc = -moment_ccw / mo.inertia
-        if wind.on:
-            # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
-            since = t - wind.gust_start[i]
-            dur = wind.gust_duration[i]
-            shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * since / dur)) if (
-                0.0 <= since <= dur) else 0.0
-            a_base = a_base + (wind.force[i] + wind.gust_force[i] * shape) / mo.mass
-            roll_acc = roll_acc + (wind.moment[i] + wind.gust_moment[i] * shape) / mo.inertia
-
-        # Legs: foot force and apparent gravity, rotated then mirrored into each hip frame.
-        unrot = rot.conjugate()
-        gb = (-1j * g - s.acc[i]) * unrot
-        for leg in range(2):
-            mirror = MIRROR[leg]
-            fb = force[leg] * unrot
+            # The leg: foot force and apparent gravity, rotated then mirrored into its hip
+            # frame. Generalised forces of foot force and gravity: Q_j = sum_i
+            # Re(conj(dp_i/dq_j) F_i), with dp/dtheta1 = -i p (hip to point) and
+            # dp/dtheta2 = -i k2 (knee to foot).
+            fb = force * unrot
             force_leg = complex(mirror * fb.real, fb.imag)
             grav_leg = complex(mirror * gb.real, gb.imag)
-            # Generalised forces of foot force and gravity: Q_j = sum_i Re(conj(dp_i/dq_j)
-            # F_i), with dp/dtheta1 = -i p (hip to point) and dp/dtheta2 = -i k2 (knee to foot).
             load = force_leg + m2 * grav_leg
-            fl, kl = f[leg], k2[leg]
             q1 = -(fl.conjugate() * load + m1 * (fl - kl).conjugate() * grav_leg).imag
             q2 = -(kl.conjugate() * load).imag
             th2 = s.q[i, leg, 1]
             w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
-            hcor = mo.Mc * math.sin(th2)
-            c2 = math.cos(th2)
+            # cos and sin of the knee angle from the kinematics' e^{-i q2} (the same numbers)
+            c2 = e2.real
+            hcor = mo.Mc * -e2.imag
             # Joint servos, implicit in q and qd: tau = u - D qdd with u = Kp (q_ref - q -
             # h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2, saturated at the motor
             # limit; servo_solve solves the leg exactly (see there).
@@ -416,6 +410,18 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
             s.qd[i, leg, 1] = w2 + h * a2
             s.q[i, leg, 0] += h * s.qd[i, leg, 0]
             s.q[i, leg, 1] += h * s.qd[i, leg, 1]
+
+        # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
+        a_base = (total + 1j * (thrust[i] - mo.mass * g)) / mo.mass
+        roll_acc = -moment_ccw / mo.inertia
+        if wind.on:
+            # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
+            since = t - wind.gust_start[i]
+            dur = wind.gust_duration[i]
+            shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * since / dur)) if (
+                0.0 <= since <= dur) else 0.0
+            a_base = a_base + (wind.force[i] + wind.gust_force[i] * shape) / mo.mass
+            roll_acc = roll_acc + (wind.moment[i] + wind.gust_moment[i] * shape) / mo.inertia
         s.vel[i] += h * a_base
         s.pos[i] += h * s.vel[i]
         s.roll_rate[i] += h * roll_acc

@@ -151,15 +151,15 @@ def ground_frame(foot_pos, foot_vel, t, line, to_ground, to_world, has_rough, ro
             w[i, j], vw[i, j], tw[i, j] = ground_point(
                 foot_pos[i, j], foot_vel[i, j], t, line[i if line.shape[0] > 1 else 0,
                                                         j if line.shape[1] > 1 else 0],
-                to_ground[e, jj], to_world[e, jj], has_rough, rough_amp[r], rough_k[r],
-                rough_phase[r], has_deck, roll_amp[d, 0], roll_omega[d, 0], heave_amp[d, 0],
+                to_ground[e, jj], to_world[e, jj], has_rough, rough_amp, rough_k,
+                rough_phase, r, has_deck, roll_amp[d, 0], roll_omega[d, 0], heave_amp[d, 0],
                 heave_omega[d, 0], depth[d, 0])
     return w, vw, tw
 
 
 @njit(cache=True)
 def ground_point(p, v, t, line, to_ground, to_world, has_rough, rough_amp, rough_k,
-                 rough_phase, has_deck, roll_amp, roll_omega, heave_amp, heave_omega,
+                 rough_phase, row, has_deck, roll_amp, roll_omega, heave_amp, heave_omega,
                  depth):  # pragma: no cover - compiled
     """One foot's ground coordinates at time t: world position p and velocity v (complex),
     its line's height at x = 0 and rotations; the bumps (K,) and the deck motion of its entry.
@@ -187,10 +187,10 @@ def ground_point(p, v, t, line, to_ground, to_world, has_rough, rough_amp, rough
         s = w.real
         d = 0.0
         dd = 0.0
-        for k in range(rough_amp.shape[0]):
-            arg = rough_k[k] * s + rough_phase[k]
-            d += rough_amp[k] * math.sin(arg)
-            dd += (rough_amp[k] * rough_k[k]) * math.cos(arg)
+        for k in range(rough_amp.shape[1]):
+            arg = rough_k[row, k] * s + rough_phase[row, k]
+            d += rough_amp[row, k] * math.sin(arg)
+            dd += (rough_amp[row, k] * rough_k[row, k]) * math.cos(arg)
         # The surface turns by delta = atan(d'(s)) from the line; the normal gap is the
         # distance above the bump measured along the local normal. delta = 0 leaves w as is.
         delta = math.atan(dd)
