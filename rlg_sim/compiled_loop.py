@@ -67,9 +67,9 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
         # -- advance: servos, thrust, physics substeps, metrics at the period's end
         _pid_update(servo.tau_i, servo.qd_ref, servo.q_ref_prev, lv.q_ref, s.q, s.tau,
                     servo.ki, servo.tmax, dt, servo.on_error, servo.filter_s)
-        touched = c.ever[:, 0] | c.ever[:, 1]
-        thrust = _thrust(t, s.vel.imag, touched, thrust_loop.contact_time, thrust_loop.gain,
-                         thrust_loop.descent_rate, thrust_loop.mg, thrust_loop.release_s)
+        thrust = thrust_loop.thrust
+        _thrust(t, s.vel.imag, c.ever, thrust_loop.contact_time, thrust_loop.gain,
+                thrust_loop.descent_rate, thrust_loop.mg, thrust_loop.release_s, thrust)
         for _ in range(n_sub):
             physics_step(h, lv.q_ref, servo.qd_ref, servo.tau_i, thrust, s, model, ground,
                          terrain, wind, t_plant)

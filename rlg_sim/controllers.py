@@ -62,13 +62,14 @@ class LevelLoop(NamedTuple):
 
 class ThrustLoop(NamedTuple):
     """ThrustController's first-contact times [s] (B,), gain [N s/m], descent rates [m/s]
-    (B,), weight [N] and release time [s]."""
+    (B,), weight [N], release time [s], and the thrust [N] (B,) the loop writes."""
 
     contact_time: NDArray
     gain: float
     descent_rate: NDArray
     mg: float
     release_s: float
+    thrust: NDArray
 
 
 class JointPid:
@@ -245,18 +246,24 @@ class ThrustController:
         if rate.shape != (batch,):
             raise ValueError(f"descent_rate has shape {rate.shape}, expected ({batch},)")
         self.descent_rate = rate
+        self._loop_thrust = np.zeros(batch)
 
     def update(self, t: float, vy: NDArray, touched: NDArray) -> NDArray:
-        """Thrust [N], (B,), at time t [s] for base vertical velocity vy [m/s]."""
+        """Thrust [N], (B,), at time t [s] for base vertical velocity vy [m/s]; touched
+        (B,) or (B, n): whether the gear (any of its n feet) has touched."""
         sc = self.sc
-        return _thrust(t, np.asarray(vy, dtype=float), touched, self.contact_time,
-                       sc.thrust_gain, self.descent_rate, self.mg, sc.thrust_release_s)
+        vy = np.asarray(vy, dtype=float)
+        touched = np.asarray(touched, dtype=bool).reshape(len(vy), -1)
+        out = np.empty(len(vy))
+        _thrust(t, vy, touched, self.contact_time, sc.thrust_gain, self.descent_rate,
+                self.mg, sc.thrust_release_s, out)
+        return out
 
     def loop_state(self) -> ThrustLoop:
         """The state the compiled loop updates in place."""
         sc = self.sc
         return ThrustLoop(self.contact_time, sc.thrust_gain, self.descent_rate, self.mg,
-                          sc.thrust_release_s)
+                          sc.thrust_release_s, self._loop_thrust)
 
 
 # -- compiled kernels (numba) of the updates above ------------------------------------------
@@ -313,10 +320,11 @@ def _joint_targets(y_inc, foot_x, foot_y, L1, L2, lo, hi, q_ref, clamped):  # pr
 
 
 @njit(cache=True)
-def _thrust(t, vy, touched, contact_time, gain, descent_rate, mg, ramp):  # pragma: no cover
-    out = np.empty(vy.shape[0])
+def _thrust(t, vy, touched, contact_time, gain, descent_rate, mg, ramp,
+            out):  # pragma: no cover
+    """Thrust [N] into out (B,); touched (B, n): any True marks the entry touched."""
     for i in range(vy.shape[0]):
-        if touched[i] and math.isinf(contact_time[i]):
+        if math.isinf(contact_time[i]) and touched[i].any():
             contact_time[i] = t
         command = max(gain * (-descent_rate[i] - vy[i]) + mg, 0.0)
         since = t - contact_time[i]
@@ -325,4 +333,3 @@ def _thrust(t, vy, touched, contact_time, gain, descent_rate, mg, ramp):  # prag
         else:
             factor = 1.0 if since < 0 else 0.0
         out[i] = command * factor
-    return out

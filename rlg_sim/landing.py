@@ -89,8 +89,11 @@ def run_landing(
     every = max(n_steps // 100, 1)
     started = time.perf_counter()
     if roll_sensor is None and not record:  # the sweep's case: compiled, no Python per period
-        for k in range(0, n_steps, every):
-            stepper.run(min(every, n_steps - k))
+        # In chunks only for progress reports: each call costs tens of microseconds to
+        # enter (numba checks the types of every array of the loop's state).
+        chunk = every if progress is not None else max(n_steps, 1)
+        for k in range(0, n_steps, chunk):
+            stepper.run(min(chunk, n_steps - k))
             if progress is not None:
                 progress(stepper.k, n_steps)
     elif hasattr(roll_sensor, "next_sample_s") and not record:

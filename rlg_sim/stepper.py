@@ -148,7 +148,7 @@ class LandingStepper:
         tau_i = self.pid.update(q_ref, s.q, s.tau, dt)
         qd_ref = self.pid.qd_ref
         # The rotor unloads when the gear touches (the helicopter's side, not the detector's).
-        self.thrust = self.thrust_ctl.update(t, s.vel.imag, s.contact.ever.any(axis=1))
+        self.thrust = self.thrust_ctl.update(t, s.vel.imag, s.contact.ever)
         for _ in range(p.physics_substeps):
             self.plant.step(h, q_ref, qd_ref, tau_i, self.thrust)
         level = self.level
@@ -173,13 +173,15 @@ class LandingStepper:
             self.q_ref = np.array(self.q_ref, dtype=float)  # written in place from here
         if self.reach_clamped.dtype != bool:
             self.reach_clamped = np.array(self.reach_clamped, dtype=bool)
+        thrust = self.thrust_ctl.loop_state()
         plant.time = run_periods(
             self.k, n, self.dt, p.physics_dt, p.physics_substeps, plant.time, s,
             *plant.structures(), self.pid.loop_state(self.q_ref),
             self.detector.loop_state(s.tau, self.dt),
             self.level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref, self.reach_clamped),
-            self.thrust_ctl.loop_state(), self.metrics.loop_state(),
+            thrust, self.metrics.loop_state(),
             self.metrics.estimate_loop(roll, roll_rate))
+        self.thrust = thrust.thrust.copy()
         self.k += n
         if roll is not None:
             self.metrics.estimates += n
