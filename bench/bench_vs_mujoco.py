@@ -359,6 +359,49 @@ def rlg_imu(params, repeat: int) -> dict:
     return best(one, repeat)
 
 
+def rlg_imu_breakdown(params) -> dict:
+    """Where one IMU landing's wall time goes [s]: each part's calls timed in place (a clock
+    around the sensor's emulator, driver and filter calls and the loop's stretches)."""
+    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+    from rlg_sim.stepper import LandingStepper
+
+    spent: dict[str, float] = {}
+
+    def clocked(obj, name: str, part: str) -> None:
+        call = getattr(obj, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return call(*args, **kwargs)
+            finally:
+                spent[part] = spent.get(part, 0.0) + time.perf_counter() - t0
+        setattr(obj, name, timed)
+
+    stepper = LandingStepper(params)
+    sensor = ImuRollSensor(seed=0, **imu_options_from_config(None))
+    imu = sensor.imus[0]
+    clocked(imu.emulator, "advance", "emulator")
+    clocked(imu.emulator, "set_motion", "emulator")
+    clocked(imu.driver, "read", "driver")
+    clocked(imu.filter, "update", "filter")
+    clocked(stepper.plant, "imu_motion", "motion")
+    clocked(stepper, "run", "loop")
+    n, dt = int(round(params.scenario.duration / params.control_dt)), params.control_dt
+    samples = 0
+    t0 = time.perf_counter()
+    while stepper.k < n:  # as run_landing's IMU case
+        roll = sensor(stepper.t, stepper.plant)
+        samples += 1
+        held = 1
+        while stepper.k + held < n and (stepper.k + held) * dt + 1e-12 < sensor.next_sample_s:
+            held += 1
+        stepper.run(held, roll, sensor.roll_rate)
+    spent["total"] = time.perf_counter() - t0
+    spent["samples"] = samples
+    return spent
+
+
 def rlg_batch(params, batch: int, repeat: int) -> dict:
     run_landing(params, batch=batch, record=False, duration_s=0.01)  # kernels for this shape
 
@@ -489,6 +532,8 @@ def main() -> None:
     rlg = min(rlgs, key=lambda r: r["wall_s"])
     rlg_1ms = min(rlgs_1ms, key=lambda r: r["wall_s"])
     imu = rlg_imu(params, max(1, args.repeat // 2 + 1))
+    imu_parts = min((rlg_imu_breakdown(params) for _ in range(max(1, args.repeat // 2 + 1))),
+                    key=lambda r: r["total"])
     proc = rlg_process(core, min(args.repeat, 3))
     batches = [rlg_batch(params, b, max(1, min(args.repeat, 2))) for b in sizes]
 
@@ -523,6 +568,23 @@ def main() -> None:
     print(f"  rlg, emulated MPU-6050 + Kalman filter in the loop (`rlg sim` default): "
           f"{imu['wall_s']:.3f} s -> {rtf_imu:6.1f}x  (target >= {TARGET_IMU_RTF:g}x: "
           f"{verdict(rtf_imu >= TARGET_IMU_RTF)})")
+
+    parts = imu_parts
+    per = 1e6 / parts["samples"]
+    compiled = rlg["wall_s"]  # the same periods on the true roll, entered once
+    print(f"  where the IMU landing goes ({parts['samples']} samples, {parts['total']:.3f} s "
+          "timed in place, per sample):")
+    for name, value in (
+            ("emulated MPU-6050 (motion, filtering, registers)", parts["emulator"]),
+            ("the driver's block read and decoding", parts["driver"]),
+            ("tilt filter (filterpy predict + update)", parts["filter"]),
+            ("the plant's motion at the IMU", parts["motion"]),
+            ("compiled periods (as on the true roll)", compiled),
+            ("entering the compiled loop (numba's argument checks)", parts["loop"] - compiled)):
+        print(f"    {name:54s} {value * per:6.1f} us")
+    other = parts["total"] - sum(parts[k] for k in ("emulator", "driver", "filter", "motion",
+                                                    "loop"))
+    print(f"    {'the sensor wrapper and the rest':54s} {other * per:6.1f} us")
 
     print()
     wall = proc["wall_s"]
