@@ -44,7 +44,7 @@ from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool
 
 from rlg_nodes.input_checks import Refusal, StampGate, joint_index, stamp_seconds
-from rlg_nodes.node_params import node_params
+from rlg_nodes.node_params import NODES, node_params
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
 from rlg_nodes.touchdown_detector import STATE_LABELS as DETECTOR_LABELS
@@ -62,6 +62,8 @@ STATE_LABELS = ("error_rad", "integral_rad_s", "height_change_m", "left_foot_x_m
 #: The node's name (its logger's too, also for a start-up failure before it exists).
 NODE_NAME = "level_controller"
 PARAMS = node_params(NODE_NAME)
+#: the fallback detector's longest time step [s]: the detector node's own default
+_DETECTOR_MAX_GAP_S = NODES[("touchdown_detector", "max_sample_gap_s")].default
 
 #: Why an imu/data sample was refused (each kind is throttled and counted on its own).
 IMU_REFUSAL_REASONS = ("orientation_non_finite", "orientation_norm", "stamp_order",
@@ -300,14 +302,15 @@ class LevelControllerNode(Node):
     def _fallback_update(self, msg: JointState, stamp: float) -> None:
         """The detector's load rule on these efforts (all four joints, when all are given);
         engages the law on its verdict while the detector is lost."""
-        index = {n: i for i, n in enumerate(msg.name)}
-        if any(n not in index for n in JOINT_NAMES):
+        index = joint_index(msg.name, JOINT_NAMES)
+        if isinstance(index, Refusal):
             return  # a servo that did not answer this cycle: nothing to judge by
         effort = [msg.effort[index[n]] for n in JOINT_NAMES]
         if not all(math.isfinite(e) for e in effort):
             return
         # the detector node's time step: between stamps, at most its max_sample_gap_s default
-        dt = 0.0 if self.js_stamp is None else min(max(stamp - self.js_stamp, 0.0), 0.1)
+        dt = 0.0 if self.js_stamp is None else min(max(stamp - self.js_stamp, 0.0),
+                                                   _DETECTOR_MAX_GAP_S)
         self.fallback.update(np.asarray(effort, dtype=float).reshape(1, 2, 2), dt)
         if (self.fallback.touchdown[0] and not self.lc.active[0]
                 and self.p["engage_on_touchdown"] and not self.detector_alive()):

@@ -48,6 +48,8 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 #: The node's name (its logger's too, also for a start-up failure before it exists).
 NODE_NAME = "touchdown_detector"
 PARAMS = node_params(NODE_NAME)
+#: the largest |joint angle| [rad] a calibrated servo reports (a constant of the servo)
+_JOINT_BOUND_RAD = ax.reportable_joint_bound_rad()
 
 #: touchdown/state (std_msgs/Float64MultiArray, one per accepted joint_states): the stamp of
 #: the joint_states it has processed (sec, nanosec, exact in doubles) and the state after it.
@@ -150,7 +152,7 @@ class TouchdownDetectorNode(Node):
                            "expected one per name, or none")
         effort = [msg.effort[index[j]] for j in JOINT_NAMES]
         bad = (within(effort, self.p["effort_limit_nm"], "efforts", "N m", "effort_range")
-               or within(list(msg.position), ax.reportable_joint_bound_rad(), "positions",
+               or within(list(msg.position), _JOINT_BOUND_RAD, "positions",
                          "rad", "position_range")
                or self.stamps.check(stamp_seconds(msg.header.stamp.sec,
                                                   msg.header.stamp.nanosec),
