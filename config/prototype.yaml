@@ -25,6 +25,33 @@
       # the joint, but ROBOTIS publishes no rotor inertia. The model stays stable without it
       # (the joint PD is integrated implicitly), so it is left out unless measured.
       armature_kg_m2: 0.0
+    # The joints' servos in the simulation: pid = Table 2's PID below, the paper's simulation
+    # (its figures); ax18a = what the prototype's AX-18As run with "the default manufacturing
+    # settings": the compliance law on the position error in ticks, PWM duty, the motor's
+    # torque-speed line (rlg_sim.ax18a). The registers are the servos' own (raw units);
+    # servo_bridge writes the RAM ones (26-29, 48) to the real servos at bring-up, reads them
+    # back, and checks the EEPROM ones (14, 18), so the prototype runs what is simulated.
+    servo:
+      model: pid               # pid | ax18a
+      cw_compliance_margin: 1  # factory defaults: margin 1 tick (0.29 deg) ...
+      ccw_compliance_margin: 1
+      cw_compliance_slope: 32  # ... slope 32 (acts as 32 ticks, about 9.4 deg) ...
+      ccw_compliance_slope: 32
+      punch: 32                # ... punch 32 of 1023
+      max_torque: 983          # factory EEPROM value (96 % duty)
+      alarm_shutdown: 36       # factory: overheating and overload switch the output off
+      # CHOICE: 12 V, the datasheet's rating point (a 3S LiPo gives 11.1-12.6 V).
+      supply_voltage_v: 12.0
+      stall_torque_nm: 1.8     # datasheet, at 12 V
+      no_load_speed_rad_s: 10.16  # datasheet, 97 rpm at 12 V
+      # CHOICE: ROBOTIS publishes no friction. 0.03 N m (under 2 % of stall) of Coulomb
+      # friction at the output, no viscous part beyond the motor's back-EMF, as the order of
+      # what Rhoban/bam identifies for Dynamixel MX servos; both are fit targets (rlg fit).
+      friction_nm: 0.03
+      viscous_friction_nm_s_per_rad: 0.0
+      # CHOICE: the manuals do not say how long the load must sit at the limit before the
+      # overload error; 1 s, longer than a landing's impact.
+      overload_time_s: 1.0
     # Table 2. CHOICE: D acts on the error rate (reference rate minus joint rate), the
     # textbook PID. With D on the joint rate alone the joints lag their references by
     # Kd/Kp = 60 ms, and that lag makes the level loop rock the gear over (test_landing.py).

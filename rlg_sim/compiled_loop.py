@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from .ax18a import ax_goal, ax_registers
 from .controllers import _joint_targets, _level_update_law, _low_pass, _pid_update, _thrust
 from .metrics import LEVEL_TOLERANCE_RAD, _track, _track_limits, vertical_length
 from .plant import physics_step
@@ -21,13 +22,14 @@ from .touchdown import _detect
 
 @njit(cache=True)
 def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, wind,
-                servo, det, level, thrust_loop, m, est):  # pragma: no cover - compiled
+                servo, det, level, thrust_loop, m, est, ax):  # pragma: no cover - compiled
     """Control periods k0 .. k0 + n - 1; returns the plant's time [s].
 
     The same steps, in the same order, as LandingStepper.control() then .advance(): see
     there. state: PlantState; model, ground, terrain, wind: the Plant's structures; est:
     the controller's roll input when measured (an estimate held over these periods, as an
-    IMU between samples) and the estimate's error metrics.
+    IMU between samples) and the estimate's error metrics; ax: the AX-18A servos (AxLoop,
+    ax.on: they drive the joints instead of the PID, and report the effort).
     """
     b = state.q.shape[0]
     s, lv, c = state, level, state.contact
@@ -42,8 +44,9 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
                 est.err_max[i] = max(est.err_max[i], err)
                 if m.touchdown_t[i] <= t <= m.touchdown_t[i] + est.window_s:
                     est.err_touchdown[i] = max(est.err_touchdown[i], err)
+        effort = ax.effort if ax.on else s.tau  # what the servos report
         # -- control: detector, switch-on at detected touchdown, level law, joint targets
-        if _detect(s.tau, dt, det.baseline, det.signal, det.above_s, det.below_s,
+        if _detect(effort, dt, det.baseline, det.signal, det.above_s, det.below_s,
                    det.contact, det.threshold, det.release, det.debounce_s, det.alpha):
             for i in range(b):
                 if (det.contact[i, 0] or det.contact[i, 1]) and not det.touchdown[i]:
@@ -57,7 +60,7 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
                 lv.integral[i] = 0.0
                 lv.active[i] = True
         if lv.uses_load:
-            _low_pass(lv.load, s.tau[:, 1, 0] - s.tau[:, 0, 0], lv.load_filter_s, dt)
+            _low_pass(lv.load, effort[:, 1, 0] - effort[:, 0, 0], lv.load_filter_s, dt)
         _level_update_law(roll, rate, lv.load, lv.active, lv.integral, lv.y_inc,
                           lv.error, lv.clamped, lv.kp, lv.ki, lv.rate_gain, lv.load_gain,
                           lv.limit, dt)
@@ -65,14 +68,17 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
             _joint_targets(lv.y_inc, lv.foot_x, lv.foot_y, lv.L1, lv.L2, lv.reach_lo,
                            lv.reach_hi, lv.q_ref, lv.reach_clamped)
         # -- advance: servos, thrust, physics substeps, metrics at the period's end
-        _pid_update(servo.tau_i, servo.qd_ref, servo.q_ref_prev, lv.q_ref, s.q, s.tau,
-                    servo.ki, servo.tmax, dt, servo.on_error, servo.filter_s)
+        if ax.on:
+            ax_goal(ax.goal, lv.q_ref, ax.settings.moving_speed, dt)
+        else:
+            _pid_update(servo.tau_i, servo.qd_ref, servo.q_ref_prev, lv.q_ref, s.q, s.tau,
+                        servo.ki, servo.tmax, dt, servo.on_error, servo.filter_s)
         thrust = thrust_loop.thrust
         _thrust(t, s.vel.imag, c.ever, thrust_loop.contact_time, thrust_loop.gain,
                 thrust_loop.descent_rate, thrust_loop.mg, thrust_loop.release_s, thrust)
         for _ in range(n_sub):
             physics_step(h, lv.q_ref, servo.qd_ref, servo.tau_i, thrust, s, model, ground,
-                         terrain, wind, t_plant)
+                         terrain, wind, t_plant, ax)
             t_plant += h
         t_end = t + dt
         if _track(t_end, s.roll, s.tau, c.ever, s.normal, m.touchdown_t, m.first_leg,
@@ -82,6 +88,12 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
             for i in range(b):
                 if m.touchdown_t[i] == t_end:
                     m.length_at_touchdown[i] = length[i]
-        _track_limits(s.tau, servo.tmax, lv.clamped, lv.reach_clamped, lv.active,
-                      m.torque_sat_s, m.reach_sat_s, dt)
+        if ax.on:
+            ax_registers(ax.duty, ax.at_limit_s, ax.shutdown, ax.effort, s.qd, ax.settings,
+                         dt)
+            _track_limits(ax.duty, ax.settings.max_duty, lv.clamped, lv.reach_clamped,
+                          lv.active, m.torque_sat_s, m.reach_sat_s, dt)
+        else:
+            _track_limits(s.tau, servo.tmax, lv.clamped, lv.reach_clamped, lv.active,
+                          m.torque_sat_s, m.reach_sat_s, dt)
     return t_plant

@@ -343,13 +343,18 @@ class LandingMetrics:
         self.lc_trigger_t[newly] = t
 
     def update(self, t_end: float, state: Any, dt: float, level_clamped: NDArray,
-               reach_clamped: NDArray, active: NDArray) -> None:
+               reach_clamped: NDArray, active: NDArray,
+               drive: tuple[NDArray, float] | None = None) -> None:
         """The state at the end of a period of dt [s] that ends at t_end [s].
 
         state: the plant's (roll, tau, contact.ever, normal, q); level_clamped and active
         (B,), reach_clamped (B, 2): the level controller's output pinned, its foot targets
-        pulled into the reach, and whether it is on, during the period.
+        pulled into the reach, and whether it is on, during the period. drive: what the
+        servos saturate on and its limit, (B, 2, 2) and a scalar: default the joint torques
+        and the motor limit (the PID); the AX-18A's duties and its duty limit.
         """
+        sat, limit = drive if drive is not None else (state.tau,
+                                                      self.params.joint_pid.max_torque)
         s = self.params.scenario
         if _track(t_end, state.roll, state.tau, state.contact.ever, state.normal,
                   self.touchdown_t, self.first_leg, self.last_unlevel_t, self.max_abs_roll,
@@ -357,8 +362,8 @@ class LandingMetrics:
             self.length_at_touchdown[...] = np.where(
                 (self.touchdown_t == t_end)[:, None],
                 leg_vertical_length(state.q, self.params.leg), self.length_at_touchdown)
-        _track_limits(state.tau, self.params.joint_pid.max_torque, level_clamped,
-                      reach_clamped, active, self.torque_sat_s, self.reach_sat_s, dt)
+        _track_limits(sat, limit, level_clamped, reach_clamped, active, self.torque_sat_s,
+                      self.reach_sat_s, dt)
 
     def loop_state(self) -> MetricsLoop:
         """The running values the compiled loop updates in place."""

@@ -26,6 +26,8 @@ INF = math.inf
 TERRAIN_KINDS = ("slope", "step", "per_foot", "rough", "deck")
 #: Level-controller laws (level_controller.law), see rlg_sim.controllers.LevelController.
 LEVEL_LAWS = ("pi", "pi_rate_load")
+#: Servo models of the simulated joints (servo.model), see rlg_sim.ax18a.
+SERVO_MODELS = ("pid", "ax18a")
 #: Executors a node can spin on (its `executor` parameter, rlg_nodes.ros_util.run_node).
 EXECUTORS = ("events", "single")
 
@@ -170,6 +172,8 @@ _LC = ("level_controller",)
 _TD = ("touchdown_detector",)
 #: The detector's thresholds: the level controller's fallback detector reads them too.
 _TDF = ("touchdown_detector", "level_controller")
+#: The AX-18A registers: servo_bridge writes them to the prototype's servos.
+_SB = ("servo_bridge",)
 
 
 def _pos(section: str, key: str, default: float, description: str, hi: float = INF,
@@ -203,6 +207,35 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
     _pos(_S, "motor.max_torque_nm", 1.76, "joint torque limit (AX-18A), N m", 1e4),
     _nonneg(_S, "motor.armature_kg_m2", 0.0, "rotor inertia reflected to the joint, kg m^2",
             10.0),
+    ParamDef(_S, "servo.model", "pid", "the joints' servos: pid = Table 2's PID (the "
+             "paper's simulation), ax18a = the AX-18A's compliance control, PWM duty and "
+             "motor (rlg_sim.ax18a)", choices=SERVO_MODELS),
+    ParamDef(_S, "servo.cw_compliance_margin", 1, "AX-18A register 26: dead band on the CW "
+             "side, ticks", 0, 255, readers=_SB),
+    ParamDef(_S, "servo.ccw_compliance_margin", 1, "AX-18A register 27: dead band on the CCW "
+             "side, ticks", 0, 255, readers=_SB),
+    ParamDef(_S, "servo.cw_compliance_slope", 32, "AX-18A register 28: CW ramp from punch to "
+             "full duty (acts as 2, 4, ... 128 ticks)", 0, 254, readers=_SB),
+    ParamDef(_S, "servo.ccw_compliance_slope", 32, "AX-18A register 29: CCW ramp from punch "
+             "to full duty (acts as 2, 4, ... 128 ticks)", 0, 254, readers=_SB),
+    ParamDef(_S, "servo.punch", 32, "AX-18A register 48: duty at the edge of the dead band, "
+             "of 1023", 32, 1023, readers=_SB),
+    ParamDef(_S, "servo.max_torque", 983, "AX-18A register 14 (EEPROM): the duty ceiling, of "
+             "1023 (the bridge checks it)", 0, 1023, readers=_SB),
+    ParamDef(_S, "servo.alarm_shutdown", 36, "AX-18A register 18 (EEPROM): error bits that "
+             "switch the output off (36: overheating and overload)", 0, 127, readers=_SB),
+    _pos(_S, "servo.supply_voltage_v", 12.0, "servo supply voltage (scales the stall "
+         "torque), V", 20.0),
+    _pos(_S, "servo.stall_torque_nm", 1.8, "AX-18A stall torque at 12 V (datasheet), N m",
+         100.0),
+    _pos(_S, "servo.no_load_speed_rad_s", 10.16, "AX-18A no-load speed at 12 V (97 rpm, "
+         "datasheet), rad/s", 1000.0),
+    _nonneg(_S, "servo.friction_nm", 0.03, "gear train Coulomb friction at the output, N m",
+            10.0),
+    _nonneg(_S, "servo.viscous_friction_nm_s_per_rad", 0.0, "viscous friction beyond the "
+            "back-EMF, N m s/rad", 10.0),
+    _pos(_S, "servo.overload_time_s", 1.0, "time at the duty limit before the overload "
+         "error, s", 60.0),
     _nonneg(_S, "joint_pid.kp_nm_per_rad", 75.0, "joint servo proportional gain, N m/rad", 1e5),
     _nonneg(_S, "joint_pid.ki_nm_per_rad_s", 40.0, "joint servo integral gain, N m/(rad s)",
             1e5),

@@ -54,6 +54,33 @@ class JointPidParams:
 
 
 @dataclass(frozen=True)
+class ServoParams:
+    """Which servo model drives the joints, and the AX-18A's registers and motor.
+
+    model: "pid" (Table 2's PID, the paper's simulation) or "ax18a" (rlg_sim.ax18a: the
+    compliance law of the prototype's servos). Registers in their raw units (margins in
+    ticks, slopes and punch as written, max_torque of 1023); supply_v [V]; stall_torque_nm
+    [N m] and no_load_speed_rad_s [rad/s] at 12 V; friction_nm [N m], viscous_nm_s
+    [N m s/rad]; overload_s [s]; alarm_shutdown the register's bits.
+    """
+
+    model: str = "pid"
+    cw_compliance_margin: int = 1
+    ccw_compliance_margin: int = 1
+    cw_compliance_slope: int = 32
+    ccw_compliance_slope: int = 32
+    punch: int = 32
+    max_torque: int = 983
+    alarm_shutdown: int = 36
+    supply_v: float = 12.0
+    stall_torque_nm: float = 1.8
+    no_load_speed_rad_s: float = 10.16
+    friction_nm: float = 0.03
+    viscous_nm_s: float = 0.0
+    overload_s: float = 1.0
+
+
+@dataclass(frozen=True)
 class LevelParams:
     kp: float  # m/rad
     ki: float  # m/(rad s)
@@ -163,6 +190,7 @@ class Params:
     physics_substeps: int
     wind: WindParams = WindParams()
     envelope: EnvelopeParams = EnvelopeParams()
+    servo: ServoParams = ServoParams()
     flat: Mapping[tuple[str, str], Any] = field(repr=False, compare=False, default_factory=dict)
 
     @property
@@ -275,6 +303,22 @@ def from_flat(v: Mapping[tuple[str, str], Any]) -> Params:
             p("envelope.slide_limit_m"),
             p("envelope.torque_saturation_limit_s"),
             p("envelope.reach_saturation_limit_s"),
+        ),
+        servo=ServoParams(
+            s("servo.model"),
+            s("servo.cw_compliance_margin"),
+            s("servo.ccw_compliance_margin"),
+            s("servo.cw_compliance_slope"),
+            s("servo.ccw_compliance_slope"),
+            s("servo.punch"),
+            s("servo.max_torque"),
+            s("servo.alarm_shutdown"),
+            s("servo.supply_voltage_v"),
+            s("servo.stall_torque_nm"),
+            s("servo.no_load_speed_rad_s"),
+            s("servo.friction_nm"),
+            s("servo.viscous_friction_nm_s_per_rad"),
+            s("servo.overload_time_s"),
         ),
         flat=dict(v),
     )

@@ -46,6 +46,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from .ax18a import AxServos, joint_drive, settings_from_registers
 from .conditions import Conditions
 from .contact import ContactState, contact_point
 from .leg import inverse_kinematics
@@ -170,7 +171,12 @@ class Plant:
     """
 
     def __init__(self, params: Params, terrain: Terrain | None = None, batch: int = 1,
-                 conditions: Conditions | None = None) -> None:
+                 conditions: Conditions | None = None,
+                 servo_calibration: tuple[NDArray, NDArray] | None = None) -> None:
+        """servo_calibration: (zero offsets [rad], directions) per joint (4,) each, joint =
+        direction (servo - offset), for the AX-18A model's tick grid (servo_bridge's
+        calibration); default: each servo centred on the descent posture, the right leg's
+        servos mirrored (as config/prototype.yaml mounts them)."""
         self.params = params
         if terrain is None:
             terrain = terrain_from_params(params.terrain, batch)
@@ -207,6 +213,22 @@ class Plant:
             Md=m2 * L2 * L2, Me=m2 * L2 * L2 + leg.armature,
             kp=pid.kp, kd=pid.kd, tmax=pid.max_torque, hip=self._hip)
         self.state = self.initial_state(batch)
+        if servo_calibration is None:
+            direction = np.array([1.0, 1.0, -1.0, -1.0])
+            offset = -direction * np.tile(self.posture_angles(), 2)
+        else:
+            offset, direction = (np.asarray(a, dtype=float).reshape(4)
+                                 for a in servo_calibration)
+        sv = params.servo
+        #: the AX-18A servos (rlg_sim.ax18a), idle unless servo.model is ax18a
+        self.servos = AxServos(settings_from_registers(
+            cw_margin=sv.cw_compliance_margin, ccw_margin=sv.ccw_compliance_margin,
+            cw_slope=sv.cw_compliance_slope, ccw_slope=sv.ccw_compliance_slope,
+            punch=sv.punch, max_torque=sv.max_torque, supply_v=sv.supply_v,
+            stall_torque_nm=sv.stall_torque_nm, no_load_speed_rad_s=sv.no_load_speed_rad_s,
+            friction_nm=sv.friction_nm, viscous_nm_s=sv.viscous_nm_s,
+            overload_s=sv.overload_s, alarm_shutdown=sv.alarm_shutdown, offset=offset,
+            direction=direction), self.state.q, on=sv.model == "ax18a")
 
     # -- set-up -------------------------------------------------------------------------
     def posture_angles(self) -> NDArray:
@@ -260,7 +282,7 @@ class Plant:
         force on the base [N], (B,).
         """
         physics_step(h, q_ref, qd_ref, tau_i, thrust, self.state, *self.structures(),
-                     self.time)
+                     self.time, self.servos.loop_state())
         self.time += h
 
     # -- derived quantities -------------------------------------------------------------
@@ -333,18 +355,46 @@ def foot_point(q1, q2, w1, w2, pos, vel, rot, roll_rate, hip, mirror, L1, L2):  
     return pos + r, vel - 1j * roll_rate * r + db * rot, r, f, k2, e2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg):  # pragma: no cover - compiled
+    """The servos of one leg for a physics step: (u1, u2, D1, D2, tmax), the torque law
+    tau_j = clip(u_j - D_j qdd_j, -tmax, tmax) that the step solves implicitly (servo_solve).
+
+    The paper's PID (ax.on False): u = Kp (q_ref - q - h qd) + Kd (qd_ref - qd) + tau_i,
+    D = Kd h + Kp h^2, the motor limit. The AX-18A (rlg_sim.ax18a.joint_drive): the
+    compliance law's duty through the motor on the quantised position, its back-EMF
+    implicit, no clip (the duty is limited already); it stores the duties in ax.duty.
+    """
+    q1, q2 = s.q[i, leg, 0], s.q[i, leg, 1]
+    w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
+    if ax.on:
+        st = ax.settings
+        u1, D1, ax.duty[i, leg, 0] = joint_drive(q1, w1, ax.goal[i, leg, 0],
+                                                 not ax.shutdown[i, leg, 0], 2 * leg, st, h)
+        u2, D2, ax.duty[i, leg, 1] = joint_drive(q2, w2, ax.goal[i, leg, 1],
+                                                 not ax.shutdown[i, leg, 1], 2 * leg + 1, st,
+                                                 h)
+        return u1, u2, D1, D2, math.inf
+    D = mo.kd * h + mo.kp * h * h
+    u1 = mo.kp * (q_ref[i, leg, 0] - q1 - h * w1) + mo.kd * (qd_ref[i, leg, 0] - w1) + tau_i[
+        i, leg, 0]
+    u2 = mo.kp * (q_ref[i, leg, 1] - q2 - h * w2) + mo.kd * (qd_ref[i, leg, 1] - w2) + tau_i[
+        i, leg, 1]
+    return u1, u2, D, D, mo.tmax
+
+
+@njit(cache=True, inline="always")
 def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain, wind,
-                 t):  # pragma: no cover - compiled
+                 t, ax):  # pragma: no cover - compiled
     """One physics step of Plant.step; updates the arrays of `state` in place.
 
     state: PlantState; model: ModelConstants; ground: GroundModel; terrain: TerrainArrays;
-    wind: WindArrays; t: time [s] at the step's start (the deck and the gust use it).
+    wind: WindArrays; t: time [s] at the step's start (the deck and the gust use it); ax:
+    rlg_sim.ax18a.AxLoop (its `on` chooses the AX-18A model over the PID, see joint_inputs).
     Entry by entry, foot by foot, in scalars: the same equations as the module docstring's.
     """
     s, tr, c, mo, gr = state, terrain, state.contact, model, ground
     L1, L2, m1, m2, g = mo.L1, mo.L2, mo.m1, mo.m2, mo.g
-    D = mo.kd * h + mo.kp * h * h
     step_cols = tr.step_x.shape[1]
     for i in range(s.q.shape[0]):
         rot = complex(math.cos(s.roll[i]), -math.sin(s.roll[i]))  # e^{-i roll}
@@ -390,21 +440,16 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
             load = force_leg + m2 * grav_leg
             q1 = -(fl.conjugate() * load + m1 * (fl - kl).conjugate() * grav_leg).imag
             q2 = -(kl.conjugate() * load).imag
-            th2 = s.q[i, leg, 1]
             w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
             # cos and sin of the knee angle from the kinematics' e^{-i q2} (the same numbers)
             c2 = e2.real
             hcor = mo.Mc * -e2.imag
-            # Joint servos, implicit in q and qd: tau = u - D qdd with u = Kp (q_ref - q -
-            # h qd) + Kd (qd_ref - qd) + tau_i and D = Kd h + Kp h^2, saturated at the motor
-            # limit; servo_solve solves the leg exactly (see there).
-            u1 = (mo.kp * (q_ref[i, leg, 0] - s.q[i, leg, 0] - h * w1)
-                  + mo.kd * (qd_ref[i, leg, 0] - w1) + tau_i[i, leg, 0])
-            u2 = (mo.kp * (q_ref[i, leg, 1] - th2 - h * w2)
-                  + mo.kd * (qd_ref[i, leg, 1] - w2) + tau_i[i, leg, 1])
+            # Joint servos, implicit in q and qd: tau = u - D qdd, saturated at tmax
+            # (joint_inputs); servo_solve solves the leg exactly (see there).
+            u1, u2, D1, D2, tmax = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg)
             a1, a2, s.tau[i, leg, 0], s.tau[i, leg, 1] = servo_solve(
-                mo.Ma + 2.0 * mo.Mc * c2, mo.Md + mo.Mc * c2, mo.Me, D, u1, u2,
-                q1 + hcor * w2 * (2.0 * w1 + w2), q2 - hcor * w1 * w1, mo.tmax)
+                mo.Ma + 2.0 * mo.Mc * c2, mo.Md + mo.Mc * c2, mo.Me, D1, D2, u1, u2,
+                q1 + hcor * w2 * (2.0 * w1 + w2), q2 - hcor * w1 * w1, tmax)
             # Semi-implicit Euler.
             s.qd[i, leg, 0] = w1 + h * a1
             s.qd[i, leg, 1] = w2 + h * a2
@@ -435,13 +480,16 @@ _LIMIT_TOL = 1e-12
 
 
 @njit(cache=True)
-def servo_solve(M11, M12, M22, D, u1, u2, r1, r2, tmax):  # pragma: no cover - compiled
+def servo_solve(M11, M12, M22, D1, D2, u1, u2, r1, r2, tmax):  # pragma: no cover - compiled
     """Joint accelerations and servo torques of one leg: (a1, a2, tau1, tau2).
 
-    Solves M a = r + tau with tau_j = clip(u_j - D a_j, -tmax, tmax): the servo's PD,
-    implicit in the step (u its explicit part, D = Kd h + Kp h^2), saturated at the motor
-    limit; r the other generalised forces. The solution is unique: M a - r - tau(a) is
-    strictly monotone in a (M is positive definite, each -tau_j(a_j) is non-decreasing).
+    Solves M a = r + tau with tau_j = clip(u_j - D_j a_j, -tmax, tmax): the servo's law,
+    implicit in the step (u its explicit part, D_j = Kd h + Kp h^2 for the PID, the
+    back-EMF's h c for the AX-18A), saturated at the motor limit (inf: never); r the other
+    generalised forces. The solution is unique: M a - r - tau(a) is strictly monotone in a
+    (M is positive definite, each -tau_j(a_j) is non-decreasing). The limit's active set
+    takes one D for both joints (D1; the PID's are equal): a model with a limit and
+    unequal D is not one this package has.
 
     Why an active set: holding every joint that the unsaturated solve puts over the limit
     also held, at the knee's saturation, a hip that needs a fraction of the limit once the
@@ -450,18 +498,19 @@ def servo_solve(M11, M12, M22, D, u1, u2, r1, r2, tmax):  # pragma: no cover - c
     four 2x2 solves (the common case, both within the limit, in one).
     """
     # Both joints implicit.
-    A11 = M11 + D
-    A22 = M22 + D
+    A11 = M11 + D1
+    A22 = M22 + D2
     det = A11 * A22 - M12 * M12
     b1 = u1 + r1
     b2 = u2 + r2
     a1 = (A22 * b1 - M12 * b2) / det
     a2 = (A11 * b2 - M12 * b1) / det
-    tau1 = u1 - D * a1
-    tau2 = u2 - D * a2
+    tau1 = u1 - D1 * a1
+    tau2 = u2 - D2 * a2
     lim = tmax * (1.0 + _LIMIT_TOL)
     if abs(tau1) <= lim and abs(tau2) <= lim:
         return a1, a2, tau1, tau2
+    D = D1
     # Hold the most violated joint at the limit first (any violated joint would do).
     if abs(tau1) >= abs(tau2):
         return _hold_first(M11, M12, M22, D, u1, u2, r1, r2, math.copysign(tmax, tau1), tmax)

@@ -94,9 +94,20 @@ class LandingStepper:
         self.roll_measured = s.roll
         self.y_inc = self.level.y_inc
         self.thrust = np.zeros(batch)
+        #: the AX-18A servos of the plant (rlg_sim.ax18a; idle with servo.model pid)
+        self.servos = self.plant.servos
         s.tau[...] = self.pid.tau_i  # what the servos report before the first step
+        if self.servos.on:
+            s.tau[...] = 0.0  # the AX law starts from its dead band, the goal where it is
+            self.servos.goal[...] = s.q
         self._series = {name: np.empty((record, batch, *shape), dtype=dtype)
                         for name, (shape, dtype) in SERIES.items()} if record else None
+
+    @property
+    def effort(self) -> NDArray:
+        """What the servos report [N m], (B, 2, 2): the joint torques (PID), or the torque
+        the AX-18A's load and speed registers stand for (servo_bridge's effort)."""
+        return self.servos.effort if self.servos.on else self.plant.state.tau
 
     @property
     def t(self) -> float:
@@ -118,13 +129,14 @@ class LandingStepper:
         else:
             self.metrics.estimate(t, roll, s.roll)
         self.roll_measured = roll
-        self.detector.update(s.tau, self.dt)
+        effort = self.effort
+        self.detector.update(effort, self.dt)
         newly = self.detector.touchdown & ~level.active
         if newly.any():
             self.metrics.triggered(t, newly)
             level.engage(self.detector.touchdown)
         self.y_inc = level.update(roll, self.dt, roll_rate=s.roll_rate if roll_rate is None
-                                  else roll_rate, hip_effort=s.tau[:, :, 0])
+                                  else roll_rate, hip_effort=effort[:, :, 0])
         if level.active.any():
             p = self.params
             self.q_ref, self.reach_clamped = level.joint_targets(self.y_inc, p.foot_x,
@@ -145,14 +157,24 @@ class LandingStepper:
         elif q_ref is not self.q_ref:  # (the per-period cost counts: no call when it is)
             self.q_ref = q_ref = np.asarray(q_ref, dtype=float)
         dt, h, t = self.dt, p.physics_dt, self.k * self.dt
-        tau_i = self.pid.update(q_ref, s.q, s.tau, dt)
-        qd_ref = self.pid.qd_ref
+        servos = self.servos
+        if servos.on:
+            servos.command(q_ref, dt)
+            tau_i, qd_ref = self.pid.tau_i, self.pid.qd_ref  # (not read by the AX law)
+        else:
+            tau_i = self.pid.update(q_ref, s.q, s.tau, dt)
+            qd_ref = self.pid.qd_ref
         # The rotor unloads when the gear touches (the helicopter's side, not the detector's).
         self.thrust = self.thrust_ctl.update(t, s.vel.imag, s.contact.ever)
         for _ in range(p.physics_substeps):
             self.plant.step(h, q_ref, qd_ref, tau_i, self.thrust)
         level = self.level
-        self.metrics.update(t + dt, s, dt, level.clamped, self.reach_clamped, level.active)
+        drive = None
+        if servos.on:
+            servos.report(s.qd, dt)
+            drive = (servos.duty, servos.settings.max_duty)
+        self.metrics.update(t + dt, s, dt, level.clamped, self.reach_clamped, level.active,
+                            drive)
         if self._series is not None:
             self._record(self.k)
         self.k += 1
@@ -177,10 +199,10 @@ class LandingStepper:
         plant.time = run_periods(
             self.k, n, self.dt, p.physics_dt, p.physics_substeps, plant.time, s,
             *plant.structures(), self.pid.loop_state(self.q_ref),
-            self.detector.loop_state(s.tau, self.dt),
+            self.detector.loop_state(self.effort, self.dt),
             self.level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref, self.reach_clamped),
             thrust, self.metrics.loop_state(),
-            self.metrics.estimate_loop(roll, roll_rate))
+            self.metrics.estimate_loop(roll, roll_rate), self.servos.loop_state())
         self.thrust = thrust.thrust.copy()
         self.k += n
         if roll is not None:

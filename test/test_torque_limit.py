@@ -95,7 +95,7 @@ def test_servo_solve_is_the_saturated_servo_law():
         D = KD * h + KP * h * h
         u = rng.uniform(-1, 1, 2) * 10 ** rng.uniform(-1, 1.5, 2)
         r = rng.uniform(-1, 1, 2) * 10 ** rng.uniform(-1, 1.5, 2)
-        a1, a2, t1, t2 = servo_solve(M[0, 0], M[0, 1], M[1, 1], D, u[0], u[1], r[0], r[1],
+        a1, a2, t1, t2 = servo_solve(M[0, 0], M[0, 1], M[1, 1], D, D, u[0], u[1], r[0], r[1],
                                      TMAX)
         a, tau = np.array([a1, a2]), np.array([t1, t2])
         assert np.allclose(M @ a, r + tau, rtol=0, atol=1e-12 * (np.abs(r).max() + TMAX))
@@ -123,7 +123,7 @@ def test_servo_solve_below_the_limit_is_the_implicit_pd():
     M = _leg_mass_matrix(Plant(PARAMS), -1.29)
     D = KD * 5e-4 + KP * 2.5e-7
     u, r = np.array([0.3, -0.2]), np.array([-0.1, 0.05])
-    a1, a2, t1, t2 = servo_solve(M[0, 0], M[0, 1], M[1, 1], D, u[0], u[1], r[0], r[1], TMAX)
+    a1, a2, t1, t2 = servo_solve(M[0, 0], M[0, 1], M[1, 1], D, D, u[0], u[1], r[0], r[1], TMAX)
     a = np.linalg.solve(M + D * np.eye(2), u + r)
     assert np.allclose([a1, a2], a, rtol=1e-12)
     assert np.allclose([t1, t2], u - D * a, rtol=1e-12)
