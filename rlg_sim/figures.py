@@ -172,6 +172,9 @@ def write_csv(series: Mapping[str, NDArray], path: Path, i: int = 0) -> Path:
         cols.append((f"{name}_position_rad", series["q"][:, i, j]))
         cols.append((f"{name}_reference_rad", series["q_ref"][:, i, j]))
         cols.append((f"{name}_effort_nm", series["tau"][:, i, j]))
+        if "effort" in series:  # (series from before the servo models lack them)
+            cols.append((f"{name}_reported_effort_nm", series["effort"][:, i, j]))
+            cols.append((f"{name}_duty", series["duty"][:, i, j]))
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)

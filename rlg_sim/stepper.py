@@ -43,12 +43,14 @@ def holding_torque(plant: Plant) -> NDArray:
 #: The recorded series, per control period: name -> (shape after (n, B), dtype). roll and
 #: roll_measured (the controller's input) [rad], y_inc [m] the level law's height change,
 #: lc_active (law on), lc_clamped (its output pinned or a foot target pulled into the reach),
-#: q, q_ref [rad] and tau [N m] in joint order, normal and friction [N] per foot, base [m]
-#: the CoM as x + 1j y, thrust [N].
+#: q, q_ref [rad] and tau [N m] in joint order, effort [N m] what the servos report (tau for
+#: the PID; the AX-18A's registers' torque), duty the AX-18A's signed PWM duty (servo frame,
+#: 0 for the PID), normal and friction [N] per foot, base [m] the CoM as x + 1j y, thrust [N].
 SERIES = {
     "roll": ((), float), "roll_measured": ((), float), "y_inc": ((), float),
     "lc_active": ((), bool), "lc_clamped": ((), bool), "q": ((4,), float),
-    "q_ref": ((4,), float), "tau": ((4,), float), "normal": ((2,), float),
+    "q_ref": ((4,), float), "tau": ((4,), float), "effort": ((4,), float),
+    "duty": ((4,), float), "normal": ((2,), float),
     "friction": ((2,), float), "base": ((), complex), "thrust": ((), float),
 }
 
@@ -224,6 +226,8 @@ class LandingStepper:
         ser["q"][k] = s.q.reshape(b, 4)
         ser["q_ref"][k] = self.q_ref.reshape(b, 4)
         ser["tau"][k] = s.tau.reshape(b, 4)
+        ser["effort"][k] = self.effort.reshape(b, 4)
+        ser["duty"][k] = self.servos.duty.reshape(b, 4)
         ser["normal"][k] = s.normal
         ser["friction"][k] = s.friction
         ser["base"][k] = s.pos

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from rlg_sim.config import LEVEL_LAWS, TERRAIN_KINDS, ConfigError
+from rlg_sim.param_table import SERVO_MODELS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "deck makes it a rolling and heaving ship deck (terrain.rough_* / deck_*)")
     p.add_argument("--controller", choices=LEVEL_LAWS, default=None,
                    help="level-controller law (level_controller.law)")
+    p.add_argument("--servo-model", choices=SERVO_MODELS, default=None,
+                   help="the joints' servos (servo.model): pid = Table 2's PID, the paper's "
+                   "simulation; ax18a = the AX-18A's compliance control, PWM duty and motor, "
+                   "with the registers of the file's servo.* keys")
     p.add_argument("--wind-force", type=float, metavar="N", default=None,
                    help="steady lateral force on the base [N], +x to the right")
     p.add_argument("--wind-moment", type=float, metavar="NM", default=None,
@@ -66,6 +71,8 @@ def _overrides(args: argparse.Namespace) -> dict:
         out["terrain.kind"] = args.terrain
     if args.controller is not None:
         out["level_controller.law"] = args.controller
+    if args.servo_model is not None:
+        out["servo.model"] = args.servo_model
     for arg, key in (("wind_force", "wind.force_n"), ("wind_moment", "wind.moment_nm"),
                      ("gust_force", "wind.gust_force_n"), ("gust_moment", "wind.gust_moment_nm")):
         if getattr(args, arg) is not None:
