@@ -42,7 +42,9 @@
       alarm_shutdown: 36       # factory: overheating and overload switch the output off
       # CHOICE: 12 V, the datasheet's rating point (a 3S LiPo gives 11.1-12.6 V).
       supply_voltage_v: 12.0
-      stall_torque_nm: 1.8     # datasheet, at 12 V
+      # 18 kgf cm at 12 V (Table 1; the datasheet's "1.8 N m" is this figure rounded): the
+      # motor's stall torque and the load register's full scale (servo_bridge reads it too).
+      stall_torque_nm: 1.76
       no_load_speed_rad_s: 10.16  # datasheet, 97 rpm at 12 V
       # CHOICE: ROBOTIS publishes no friction. 0.03 N m (under 2 % of stall) of Coulomb
       # friction at the output, no viscous part beyond the motor's back-EMF, as the order of
@@ -115,7 +117,10 @@ touchdown_detector:
     baseline_tau_s: 0.2
     max_sample_gap_s: 0.1      # a longer gap in joint_states counts as this long
     diagnostics_period_s: 1.0
-    effort_limit_nm: 1.76      # servo_bridge's stall_torque_nm: the load register's full scale
+    # The largest effort servo_bridge can publish (full duty at 25 V against the speed
+    # register's fastest reading, the back-EMF corrected; rlg_sim.ax18a): beyond it a message
+    # is no servo's reading.
+    effort_limit_nm: 5.727
     # CHOICE: a stamp more than 1 s ahead of the node's clock is refused (a clock offset
     # between machines, or a sim clock behind its samples, stays well under it).
     max_stamp_lead_s: 1.0
@@ -328,7 +333,6 @@ servo_bridge:
     # CHOICE: 0 us instead of the factory 500 us: the factory delay would add 2 ms a cycle.
     return_delay_us: 0
     torque_limit_fraction: 1.0
-    stall_torque_nm: 1.76      # Table 1; scales the load register to effort
     retries: 1
     comm_fault_timeout_s: 0.5
     # dynamixel_sdk's LATENCY_TIMER only sizes its reply timeout (2 L + 2 ms = 34 ms). Lower it

@@ -153,8 +153,6 @@ NODES: dict[tuple[str, str], ParamDef] = table([
     ParamDef(_B, "return_delay_us", 0, "return delay written to every servo, us", 0, 508),
     ParamDef(_B, "torque_limit_fraction", 1.0, "torque limit written to every servo, share "
              "of the stall torque", 0.05, 1.0),
-    ParamDef(_B, "stall_torque_nm", ax.STALL_TORQUE_NM, "stall torque that scales the load "
-             "register to effort, N m", 0.1, 10.0),
     ParamDef(_B, "retries", 1, "extra attempts per failed transaction", 0, 5),
     ParamDef(_B, "comm_fault_timeout_s", 0.5, "no reply from a servo this long is a comm "
              "fault, s", 0.01, 10.0),
@@ -183,9 +181,10 @@ NODES: dict[tuple[str, str], ParamDef] = table([
              "long, s", 1e-3, 10.0, dynamic=True),
     ParamDef(_T, "diagnostics_period_s", 1.0, "diagnostics publish period (wall clock), s",
              0.05, 60.0),
-    ParamDef(_T, "effort_limit_nm", ax.STALL_TORQUE_NM, "the load register's full scale "
-             "(servo_bridge's stall_torque_nm): an effort beyond it is no servo's reading and "
-             "its message is refused, N m", 0.1, 10.0, dynamic=True),
+    ParamDef(_T, "effort_limit_nm", round(ax.reportable_effort_bound_nm(), 3), "the largest "
+             "effort servo_bridge can publish (full duty at the highest supply, against the "
+             "fastest speed; ax18_table.reportable_effort_bound_nm): an effort beyond it is "
+             "no servo's reading and its message is refused, N m", 0.1, 20.0, dynamic=True),
     _stamp_lead(_T, "a joint_states message"),
     # level_controller (its gains, posture and links are the model's keys)
     ParamDef(_L, "rate_hz", 200.0, "command rate, Hz", 1.0, 2000.0, dynamic=True),

@@ -2,9 +2,12 @@
 
 Topics (relative names)
 - publishes ``joint_states`` (sensor_msgs/JointState, reliable, depth 10): left_hip, left_knee,
-  right_hip, right_knee; position [rad], velocity [rad/s], effort [N m] (motor torque inferred
-  from the load register: an indicator, not a measurement), in the joint frame of the leg
-  model; only joints that answered this cycle are listed.
+  right_hip, right_knee; position [rad], velocity [rad/s], effort [N m], in the joint frame of
+  the leg model; only joints that answered this cycle are listed. The effort estimates the
+  joint torque: the present load register is the motor's PWM duty, not a torque, so it is
+  taken through the motor's torque-speed line at the present voltage, less the back-EMF of
+  the present speed (ax18_table.Feedback.effort_nm; servo.stall_torque_nm and
+  servo.no_load_speed_rad_s). Gear friction is not in it: an estimate, not a measurement.
 - publishes ``diagnostics`` (diagnostic_msgs/DiagnosticArray): one status per servo (voltage,
   temperature, error bits, comm error rate) and one for the bridge (achieved cycle rate, fault,
   watchdog, refused and clamped commands).
@@ -43,6 +46,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from rlg_nodes.drivers import ax18_table as t
 from rlg_nodes.drivers.dynamixel_bus import (
+    COMPLIANCE_REGISTERS,
     BusConfig,
     BusError,
     DynamixelBus,
@@ -78,7 +82,10 @@ class ServoBridge(Node):
                 return_delay_us=p["return_delay_us"],
                 torque_limit_fraction=p["torque_limit_fraction"], retries=p["retries"],
                 fault_after_s=p["comm_fault_timeout_s"],
-                latency_timer_ms=p["latency_timer_ms"], stall_torque_nm=p["stall_torque_nm"])
+                latency_timer_ms=p["latency_timer_ms"],
+                stall_torque_nm=p["servo.stall_torque_nm"],
+                no_load_speed_rad_s=p["servo.no_load_speed_rad_s"],
+                compliance={name: p[f"servo.{name}"] for name in COMPLIANCE_REGISTERS})
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.sup = Supervisor(self.joints, SafetyConfig(
@@ -314,7 +321,7 @@ class ServoBridge(Node):
             msg.name.append(cal.name)
             msg.position.append(cal.joint_from_servo(fb.position_rad))
             msg.velocity.append(cal.direction * fb.velocity_rad_s)
-            msg.effort.append(cal.direction * fb.torque_nm)
+            msg.effort.append(cal.direction * fb.effort_nm)
         self.pub_js.publish(msg)
 
     def achieved_rate_hz(self) -> float:

@@ -49,10 +49,13 @@ RAD_S_PER_SPEED_UNIT = 0.111 * 2.0 * math.pi / 60.0
 LOAD_MAGNITUDE_MAX = 1023
 #: Bit 10 of present speed / present load: set = clockwise (negative in the servo frame).
 DIRECTION_BIT = 1 << 10
-#: Datasheet motor figures at the rated 12 V: stall torque [N m] and no-load speed (97 rpm).
+#: Motor figures at the rated 12 V: stall torque [N m] (18 kgf cm, the paper's Table 1; the
+#: datasheet's "1.8 N m" is the same figure rounded) and no-load speed (97 rpm).
 RATED_VOLTAGE_V = 12.0
-DATASHEET_STALL_TORQUE_NM = 1.8
+STALL_TORQUE_NM = 1.76
 NO_LOAD_SPEED_RAD_S = 97.0 * 2.0 * math.pi / 60.0
+#: The speed register's largest magnitude [rad/s] (1023 units of 0.111 rpm).
+SPEED_REGISTER_MAX_RAD_S = 1023 * RAD_S_PER_SPEED_UNIT
 #: The overload bit of the status error byte and of the alarm_shutdown register (bit 5).
 OVERLOAD_BIT = 1 << 5
 #: Friction below this speed [rad/s] is a smooth ramp (tanh) rather than a jump at zero, so
@@ -100,7 +103,7 @@ class AxSettings(NamedTuple):
 def settings_from_registers(*, cw_margin: int = 1, ccw_margin: int = 1, cw_slope: int = 32,
                             ccw_slope: int = 32, punch: int = 32, max_torque: int = 983,
                             torque_limit: int = 1023, supply_v: float = RATED_VOLTAGE_V,
-                            stall_torque_nm: float = DATASHEET_STALL_TORQUE_NM,
+                            stall_torque_nm: float = STALL_TORQUE_NM,
                             no_load_speed_rad_s: float = NO_LOAD_SPEED_RAD_S,
                             friction_nm: float = 0.0, viscous_nm_s: float = 0.0,
                             overload_s: float = 0.2, alarm_shutdown: int = 36,
@@ -168,6 +171,16 @@ def torque_from_registers(load_raw: int, speed_raw: int, stall_nm: float,
     duty = register_value(load_raw) / LOAD_MAGNITUDE_MAX
     omega = register_value(speed_raw) * RAD_S_PER_SPEED_UNIT
     return stall_nm * duty - emf_nm_s * omega
+
+
+def reportable_effort_bound_nm(stall_torque_nm: float = STALL_TORQUE_NM,
+                               no_load_speed_rad_s: float = NO_LOAD_SPEED_RAD_S,
+                               max_voltage_v: float = 25.0) -> float:
+    """The largest |torque| [N m] torque_from_registers gives for any register values: full
+    duty at the highest supply the voltage register can show (25.0 V) against the fastest
+    speed the speed register holds."""
+    return (stall_torque_nm * max_voltage_v / RATED_VOLTAGE_V
+            + stall_torque_nm / no_load_speed_rad_s * SPEED_REGISTER_MAX_RAD_S)
 
 
 # -- the law and the motor --------------------------------------------------------------------

@@ -226,10 +226,10 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
              "switch the output off (36: overheating and overload)", 0, 127, readers=_SB),
     _pos(_S, "servo.supply_voltage_v", 12.0, "servo supply voltage (scales the stall "
          "torque), V", 20.0),
-    _pos(_S, "servo.stall_torque_nm", 1.8, "AX-18A stall torque at 12 V (datasheet), N m",
-         100.0),
+    _pos(_S, "servo.stall_torque_nm", 1.76, "AX-18A stall torque at 12 V (18 kgf cm), N m: "
+         "the load register's full scale", 100.0, readers=_SB),
     _pos(_S, "servo.no_load_speed_rad_s", 10.16, "AX-18A no-load speed at 12 V (97 rpm, "
-         "datasheet), rad/s", 1000.0),
+         "datasheet), rad/s", 1000.0, readers=_SB),
     _nonneg(_S, "servo.friction_nm", 0.03, "gear train Coulomb friction at the output, N m",
             10.0),
     _nonneg(_S, "servo.viscous_friction_nm_s_per_rad", 0.0, "viscous friction beyond the "

@@ -73,7 +73,7 @@ class ServoParams:
     max_torque: int = 983
     alarm_shutdown: int = 36
     supply_v: float = 12.0
-    stall_torque_nm: float = 1.8
+    stall_torque_nm: float = 1.76
     no_load_speed_rad_s: float = 10.16
     friction_nm: float = 0.03
     viscous_nm_s: float = 0.0

@@ -90,6 +90,51 @@ def test_startup_check_and_configure(emu, bus):
     assert writes and all(p.params[0] >= 24 for p in writes), "only the RAM torque limit"
 
 
+def test_configure_writes_the_compliance_settings_and_reads_them_back(emu):
+    """The registers the simulation's AX-18A model runs (the file's servo.* keys) reach
+    every servo; the EEPROM ones only when they differ; the report shows what was read."""
+    wanted = {"cw_compliance_margin": 0, "ccw_compliance_margin": 2, "cw_compliance_slope": 16,
+              "ccw_compliance_slope": 16, "punch": 64, "max_torque": 983,
+              "alarm_shutdown": 36}
+    bus = make_bus(emu, compliance=wanted)
+    try:
+        bus.check_servos()
+        emu.stats.log.clear()
+        report = bus.configure()
+        for i in IDS:
+            assert {n: emu.register(i, n) for n in wanted} == wanted
+            assert {n: report.settings[i][n] for n in wanted} == wanted
+        written = {p.params[0] for _, p in emu.stats.log if p.instruction == INST_WRITE}
+        addresses = {t.BY_NAME[n].address for n in wanted}
+        # max_torque (14) and alarm_shutdown (18) already hold the factory values: not written
+        assert addresses - written == {t.BY_NAME["max_torque"].address,
+                                       t.BY_NAME["alarm_shutdown"].address}
+        emu.servo(2)._set("max_torque", 1023)  # a servo whose EEPROM was changed
+        bus.configure()
+        assert emu.register(2, "max_torque") == 983
+    finally:
+        bus.close()
+    with pytest.raises(ValueError, match="compliance register 'goal_position'"):
+        BusConfig(port="x", compliance={"goal_position": 5})
+    with pytest.raises(ValueError, match="punch = 2000: expected 0..1023"):
+        BusConfig(port="x", compliance={"punch": 2000})
+
+
+def test_feedback_effort_takes_the_back_emf_out_of_the_load():
+    """The load register is the duty: at speed, the torque it stands for is less by the
+    back-EMF of that speed (and it scales with the supply voltage)."""
+    def block(load, speed, volts):
+        return [0, 2, speed & 0xFF, speed >> 8, load & 0xFF, load >> 8, volts, 30]
+    still = t.decode_feedback(block(512, 0, 120))
+    assert still.effort_nm == pytest.approx(still.torque_nm) == pytest.approx(0.5 * 1.76, 1e-3)
+    moving = t.decode_feedback(block(512, 400, 120))  # 400 units CCW: 4.65 rad/s
+    emf = 1.76 / t.NO_LOAD_SPEED_RAD_S * moving.velocity_rad_s
+    assert moving.effort_nm == pytest.approx(1.76 * 512 / 1023 - emf, abs=1e-3)
+    assert moving.torque_nm == pytest.approx(still.torque_nm)  # the register alone: unchanged
+    low = t.decode_feedback(block(512, 0, 111))
+    assert low.effort_nm == pytest.approx(still.effort_nm * 11.1 / 12.0)
+
+
 def test_startup_check_names_missing_and_wrong_servos(emu, bus):
     emu.drop_servo(2)
     emu.servo(4)._set("model_number", 12)  # an AX-12A on the bus

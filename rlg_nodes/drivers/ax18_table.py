@@ -18,31 +18,35 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+# The servo's physical facts and register encodings are the model's (one definition): the
+# position grid, the speed and load units, the direction bit, the motor figures.
+from rlg_sim.ax18a import (  # noqa: F401 - re-exported: the table's units
+    DIRECTION_BIT,
+    LOAD_MAGNITUDE_MAX,
+    NO_LOAD_SPEED_RAD_S,
+    RAD_PER_TICK,
+    RAD_S_PER_SPEED_UNIT,
+    RATED_VOLTAGE_V,
+    STALL_TORQUE_NM,
+    TICK_CENTRE,
+    TICKS_MAX,
+    position_ticks,
+    register_value,
+    signed_register,
+    torque_from_registers,
+)
+from rlg_sim.ax18a import reportable_effort_bound_nm as _effort_bound
+
 #: Model number an AX-18A reports at address 0.
 AX18_MODEL_NUMBER = 18
 
-#: Position resolution: 1023 ticks over 300 degrees (about 0.29 deg a tick).
-TICKS_MAX = 1023
-TICK_CENTRE = 512
-RAD_PER_TICK = math.radians(300.0) / TICKS_MAX
-
 #: Speed unit of moving/present speed: about 0.111 rpm a unit; 10 bits of magnitude.
 RPM_PER_SPEED_UNIT = 0.111
-RAD_S_PER_SPEED_UNIT = RPM_PER_SPEED_UNIT * 2.0 * math.pi / 60.0
 SPEED_MAGNITUDE_MAX = 1023
-#: Bit 10 of present speed / present load: direction, set = clockwise (negative in the servo frame).
-DIRECTION_BIT = 1 << 10
-
-#: Present load and torque limit: 1023 = 100 % of the maximum (stall) torque.
-LOAD_MAGNITUDE_MAX = 1023
-#: Stall torque [N m] at 12 V used for load and torque-limit conversions (the paper's Table 1).
-STALL_TORQUE_NM = 1.76
 #: Baud rates the SDK's PortHandler accepts (its getCFlagBaud list); others make
 #: setBaudRate return False, so AX rates like 200k/250k/400k cannot be used through it.
 SDK_BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
                   1000000, 1152000, 2000000, 2500000, 3000000, 3500000, 4000000)
-#: No-load speed [rad/s] at 12 V (97 rpm).
-NO_LOAD_SPEED_RAD_S = 97.0 * 2.0 * math.pi / 60.0
 
 #: Return delay time register unit [s] (2 us).
 RETURN_DELAY_UNIT_S = 2e-6
@@ -115,7 +119,7 @@ def rad_to_ticks(rad: float) -> int:
     """Position register value (0..1023, rounded and clamped) for a servo angle [rad]."""
     if not math.isfinite(rad):
         raise ValueError(f"servo angle {rad!r} rad: expected a finite number")
-    return int(min(TICKS_MAX, max(0, round(rad / RAD_PER_TICK + TICK_CENTRE))))
+    return int(position_ticks(float(rad)))
 
 
 def servo_range_rad() -> tuple[float, float]:
@@ -133,21 +137,22 @@ def reportable_joint_bound_rad() -> float:
     return max(abs(a) for a in servo_range_rad()) + MAX_ZERO_OFFSET_RAD
 
 
-def reportable_effort_bound_nm(stall_torque_nm: float = STALL_TORQUE_NM) -> float:
-    """The largest |effort| [N m] the present load register encodes (1023 = 100 %)."""
-    return stall_torque_nm
+def reportable_effort_bound_nm(stall_torque_nm: float = STALL_TORQUE_NM,
+                               no_load_speed_rad_s: float = NO_LOAD_SPEED_RAD_S) -> float:
+    """The largest |effort| [N m] servo_bridge can publish: the load register's full duty at
+    the highest supply the voltage register shows, against the fastest speed the speed
+    register holds (Feedback.effort_nm corrects the load for the back-EMF)."""
+    return _effort_bound(stall_torque_nm, no_load_speed_rad_s)
 
 
 def _signed(raw: int, what: str) -> int:
     if not 0 <= raw <= 2047:
         raise ValueError(f"{what} register {raw!r}: expected 0..2047 (10 bits + direction bit)")
-    magnitude = raw & 0x3FF
-    return -magnitude if raw & DIRECTION_BIT else magnitude
+    return int(register_value(raw))
 
 
 def _to_signed_register(units: float) -> int:
-    magnitude = int(min(1023, round(abs(units))))
-    return magnitude | DIRECTION_BIT if units < 0 and magnitude else magnitude
+    return int(signed_register(float(units)))
 
 
 def speed_to_rad_s(raw: int) -> float:
@@ -337,8 +342,12 @@ def entry_covering(address: int) -> Entry | None:
 class Feedback:
     """The 8-byte block from address 36, decoded to the servo frame.
 
-    position_rad, velocity_rad_s, torque_nm (motor torque), voltage_v, temperature_c; the raw
-    register values are kept for diagnostics.
+    position_rad, velocity_rad_s; torque_nm: the load register read as a torque (duty times
+    the stall torque, what the register's name suggests); effort_nm: the motor torque the
+    load and speed registers stand for (the duty at the present supply voltage through the
+    torque-speed line, less the back-EMF of the present speed; rlg_sim.ax18a), which is what
+    servo_bridge publishes; voltage_v, temperature_c; the raw register values are kept for
+    diagnostics.
     """
 
     position_ticks: int
@@ -349,26 +358,34 @@ class Feedback:
     position_rad: float
     velocity_rad_s: float
     torque_nm: float
+    effort_nm: float
 
 
-def decode_feedback(data: Sequence[int], stall_torque_nm: float = STALL_TORQUE_NM) -> Feedback:
-    """Decode the 8 bytes read from address 36 (see :data:`FEEDBACK_LENGTH`)."""
+def decode_feedback(data: Sequence[int], stall_torque_nm: float = STALL_TORQUE_NM,
+                    no_load_speed_rad_s: float = NO_LOAD_SPEED_RAD_S) -> Feedback:
+    """Decode the 8 bytes read from address 36 (see :data:`FEEDBACK_LENGTH`); the motor
+    figures are at 12 V (the present voltage scales the stall torque)."""
     if len(data) != FEEDBACK_LENGTH:
         raise ValueError(f"feedback block of {len(data)} bytes: expected {FEEDBACK_LENGTH}")
     pos = word(data[0], data[1])
     speed = word(data[2], data[3])
     load = word(data[4], data[5])
+    voltage = voltage_to_v(data[6])
     # Out-of-range words (only from a corrupt packet that still passed the checksum) are
     # masked to the register's 11 bits rather than raising in the cycle.
+    speed, load = speed & 0x7FF, load & 0x7FF
     return Feedback(
         position_ticks=pos,
-        speed_raw=speed,
-        load_raw=load,
-        voltage_v=voltage_to_v(data[6]),
+        speed_raw=word(data[2], data[3]),
+        load_raw=word(data[4], data[5]),
+        voltage_v=voltage,
         temperature_c=data[7],
         position_rad=ticks_to_rad(min(pos, TICKS_MAX)),
-        velocity_rad_s=speed_to_rad_s(speed & 0x7FF),
-        torque_nm=load_to_nm(load & 0x7FF, stall_torque_nm),
+        velocity_rad_s=speed_to_rad_s(speed),
+        torque_nm=load_to_nm(load, stall_torque_nm),
+        effort_nm=float(torque_from_registers(load, speed,
+                                              stall_torque_nm * voltage / RATED_VOLTAGE_V,
+                                              stall_torque_nm / no_load_speed_rad_s)),
     )
 
 

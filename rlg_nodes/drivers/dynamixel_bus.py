@@ -84,6 +84,12 @@ class StartupCheckError(BusError):
                          + "; torque stays off")
 
 
+#: The registers of the servos' position control that the bridge sets from the parameter
+#: file (its servo.* keys, the ones the simulation's AX-18A model runs).
+COMPLIANCE_REGISTERS = ("cw_compliance_margin", "ccw_compliance_margin", "cw_compliance_slope",
+                        "ccw_compliance_slope", "punch", "max_torque", "alarm_shutdown")
+
+
 @dataclass(frozen=True)
 class BusConfig:
     """What the bus needs to know.
@@ -95,8 +101,12 @@ class BusConfig:
     long is a communication fault; offline_after: reads in a row that failed (after their
     retries) after which a servo is only probed every probe_interval_s; reopen_interval_s:
     between attempts to reopen a lost port; latency_timer_ms: sets the SDK's LATENCY_TIMER,
-    which only scales its packet timeout (2 L + 2 ms; None keeps 16 ms); stall_torque_nm:
-    converts load to N m.
+    which only scales its packet timeout (2 L + 2 ms; None keeps 16 ms); stall_torque_nm
+    and no_load_speed_rad_s: the motor at 12 V, which turn the load and speed registers into
+    effort (ax18_table.decode_feedback); compliance: register name -> value of the servos'
+    position control (COMPLIANCE_REGISTERS: margins, slopes, punch in RAM, written at
+    configure; max_torque and alarm_shutdown in EEPROM, written only when different), None
+    leaves the servos' own.
     """
 
     port: str
@@ -111,6 +121,8 @@ class BusConfig:
     reopen_interval_s: float = 0.5
     latency_timer_ms: float | None = None
     stall_torque_nm: float = t.STALL_TORQUE_NM
+    no_load_speed_rad_s: float = t.NO_LOAD_SPEED_RAD_S
+    compliance: Mapping[str, int] | None = None
 
     def __post_init__(self) -> None:
         if not self.servo_ids:
@@ -124,6 +136,13 @@ class BusConfig:
             raise ValueError(f"baud_rate {self.baud_rate}: dynamixel_sdk accepts only "
                              + ", ".join(map(str, SDK_BAUD_RATES)))
         t.us_to_return_delay(self.return_delay_us)  # raises with the allowed range
+        for name, value in (self.compliance or {}).items():
+            if name not in COMPLIANCE_REGISTERS:
+                raise ValueError(f"compliance register {name!r}: expected one of "
+                                 + ", ".join(COMPLIANCE_REGISTERS))
+            e = t.BY_NAME[name]
+            if not e.lo <= value <= e.hi:
+                raise ValueError(f"{name} = {value!r}: expected {e.lo}..{e.hi}")
         t.fraction_to_torque_limit(self.torque_limit_fraction)
         if self.retries < 0 or self.offline_after < 1:
             raise ValueError("retries must be >= 0 and offline_after >= 1")
@@ -429,7 +448,9 @@ class DynamixelBus:
             "return_delay_time": t.us_to_return_delay(cfg.return_delay_us),
             # 2: every instruction is answered, so each write is confirmed and its errors seen
             "status_return_level": 2,
+            **{n: v for n, v in (cfg.compliance or {}).items() if t.BY_NAME[n].area == "EEPROM"},
         }
+        ram = {n: v for n, v in (cfg.compliance or {}).items() if t.BY_NAME[n].area == "RAM"}
         settings: dict[int, dict[str, float]] = {}
         for i in cfg.servo_ids:
             for name, value in wanted.items():
@@ -445,6 +466,11 @@ class DynamixelBus:
             result, error = self.write_register(i, "torque_limit", limit)
             if result != COMM_SUCCESS:
                 raise BusError(f"servo {i}: cannot set torque_limit: {result_name(result)}")
+            for name, value in ram.items():  # the position control the simulation models
+                result, error = self.write_register(i, name, value)
+                if result != COMM_SUCCESS or error:
+                    raise BusError(f"servo {i}: cannot set {name} = {value}: "
+                                   f"{result_name(result)} {t.decode_error_bits(error)}")
             data, result, _ = self._read(i, 0, t.TABLE_SIZE)
             if data is None:
                 raise BusError(f"servo {i}: cannot read the control table: {result_name(result)}")
@@ -467,7 +493,14 @@ class DynamixelBus:
                 "alarm_shutdown": reg("alarm_shutdown"),
                 "voltage_v": t.voltage_to_v(reg("present_voltage")),
                 "temperature_c": reg("present_temperature"),
+                **{name: reg(name) for name in COMPLIANCE_REGISTERS},
             }
+            # read back: a register that did not take the value would run another control
+            wrong = {n: reg(n) for n, v in (cfg.compliance or {}).items() if reg(n) != v}
+            if wrong:
+                raise BusError(f"servo {i}: " + ", ".join(
+                    f"{n} reads {got} after writing {cfg.compliance[n]}"
+                    for n, got in wrong.items()))
         return StartupReport(settings)
 
     def set_torque(self, enable: bool, ids: Sequence[int] | None = None) -> dict[int, bool]:
@@ -519,7 +552,7 @@ class DynamixelBus:
         servos costs at most one SDK timeout once they are known to be missing.
         """
         out = []
-        stall = self.config.stall_torque_nm
+        stall, no_load = self.config.stall_torque_nm, self.config.no_load_speed_rad_s
         probes_left = 1
         for i in self.config.servo_ids:
             now = self.clock()
@@ -531,7 +564,7 @@ class DynamixelBus:
             probes_left -= offline
             data, result, error = self._read(i, t.FEEDBACK_ADDRESS, t.FEEDBACK_LENGTH,
                                              retries=0 if offline else None)
-            fb = t.decode_feedback(data, stall) if data is not None else None
+            fb = t.decode_feedback(data, stall, no_load) if data is not None else None
             out.append(ServoReading(i, fb, error, t.decode_error_bits(error), result))
         return out
 
