@@ -125,6 +125,7 @@ class SimPlant(Node):
         self.gear = SimulatedGear(
             self.params, imu_options=imu_options, imu_rate_hz=self.imu_rate_hz,
             imu_seed=p["imu_seed"], joint_map=joint_limits(servo_cal),
+            servo_calibration=servo_cal,
             command_timeout_s=p["command_timeout_s"],
             joint_states_rate_hz=p["joint_states_rate_hz"], truth_rate_hz=p["truth_rate_hz"],
             servo_link=self.servo_link)

@@ -127,6 +127,32 @@ def settings_from_registers(*, cw_margin: int = 1, ccw_margin: int = 1, cw_slope
         np.ones(4) if direction is None else np.asarray(direction, dtype=float).reshape(4))
 
 
+def with_registers(ax: AxSettings, registers: dict[str, int],
+                   moving_speed_rad_s: float = math.inf) -> AxSettings:
+    """`ax` with the position-control registers a bus has set (raw values by control-table
+    name: margins, slopes, punch, max_torque, torque_limit, alarm_shutdown; those missing
+    keep ax's) and a moving speed [rad/s]; the motor and calibration unchanged."""
+    r = registers
+    changes = {"moving_speed": float(moving_speed_rad_s)}
+    for name, field_ in (("cw_compliance_margin", "margin_cw"),
+                         ("ccw_compliance_margin", "margin_ccw")):
+        if name in r:
+            changes[field_] = float(r[name])
+    for name, field_ in (("cw_compliance_slope", "slope_cw"),
+                         ("ccw_compliance_slope", "slope_ccw")):
+        if name in r:
+            changes[field_] = float(effective_slope(r[name]))
+    if "punch" in r:
+        changes["punch"] = r["punch"] / LOAD_MAGNITUDE_MAX
+    if "max_torque" in r or "torque_limit" in r:
+        changes["max_duty"] = min(r.get("max_torque", LOAD_MAGNITUDE_MAX),
+                                  r.get("torque_limit", LOAD_MAGNITUDE_MAX)) / LOAD_MAGNITUDE_MAX
+    if "alarm_shutdown" in r:
+        changes["shutdown_on_overload"] = bool(r["alarm_shutdown"] & OVERLOAD_BIT)
+    out = ax._replace(**changes)
+    return ax if out == ax else out
+
+
 # -- registers --------------------------------------------------------------------------------
 @njit(cache=True)
 def position_ticks(servo_rad: float) -> int:  # pragma: no cover - compiled

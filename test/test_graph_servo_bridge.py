@@ -13,6 +13,7 @@ import math
 import time
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nodeproc import Client, start, stop
@@ -37,11 +38,15 @@ def roll_of(pose: PoseStamped) -> float:
     return 2.0 * math.atan2(q.x, q.w)
 
 
-def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path):
+@pytest.mark.parametrize("servo_model", ["pid", "ax18a"])
+def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path, servo_model):
+    """With ax18a the plant runs the AX-18A law on the registers the bridge wrote (its
+    compliance settings, torque enable), the load registers report the law's duty, and the
+    bridge's back-EMF-corrected effort is what the detector fires on."""
     link = tmp_path / "ttySIM"
     plant = start("rlg_nodes.sim_plant", ros_env, tmp_path, "sim_plant", overrides={
         "servo_interface": "pty", "servo_link_path": str(link), "autostart": False,
-        "real_time_factor": 0.25})
+        "real_time_factor": 0.25, "servo.model": servo_model})
     procs = [plant]
     client = Client(ros_env, "bridge_watch")
     try:

@@ -325,6 +325,12 @@ BY_NAME: dict[str, Entry] = {e.name: e for e in CONTROL_TABLE}
 #: Bytes the table spans (addresses 0..49).
 TABLE_SIZE = max(e.address + e.size for e in CONTROL_TABLE)
 
+#: The registers of the servos' position control that the parameter file sets (its servo.*
+#: keys, which the simulation's AX-18A model runs: rlg_sim.ax18a): RAM 26-29 and 48, EEPROM
+#: 14 and 18.
+COMPLIANCE_REGISTERS = ("cw_compliance_margin", "ccw_compliance_margin", "cw_compliance_slope",
+                        "ccw_compliance_slope", "punch", "max_torque", "alarm_shutdown")
+
 #: The block the bridge reads every cycle: position, speed, load, voltage, temperature.
 FEEDBACK_ADDRESS = BY_NAME["present_position"].address
 FEEDBACK_LENGTH = 8

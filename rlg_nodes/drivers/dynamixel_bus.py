@@ -84,10 +84,8 @@ class StartupCheckError(BusError):
                          + "; torque stays off")
 
 
-#: The registers of the servos' position control that the bridge sets from the parameter
-#: file (its servo.* keys, the ones the simulation's AX-18A model runs).
-COMPLIANCE_REGISTERS = ("cw_compliance_margin", "ccw_compliance_margin", "cw_compliance_slope",
-                        "ccw_compliance_slope", "punch", "max_torque", "alarm_shutdown")
+#: The servos' position-control registers the bridge sets from the parameter file.
+COMPLIANCE_REGISTERS = t.COMPLIANCE_REGISTERS
 
 
 @dataclass(frozen=True)

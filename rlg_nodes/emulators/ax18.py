@@ -45,6 +45,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 from rlg_nodes.drivers import ax18_table as t
+from rlg_sim.ax18a import load_register
+
+#: The registers a plant running the AX-18A law reads (ServoCommand.registers).
+_PLANT_REGISTERS = (*t.COMPLIANCE_REGISTERS, "torque_limit")
 
 INST_PING = 0x01
 INST_READ = 0x02
@@ -164,13 +168,16 @@ class ServoCommand:
     """What the bus asks of one servo (for a simulated plant), in the servo frame.
 
     goal_rad; speed_limit_rad_s (inf = no limit); torque_enabled; torque_limit_nm (0 after an
-    alarm shutdown).
+    alarm shutdown); registers: the position-control registers as the bus set them
+    (dynamixel_bus.COMPLIANCE_REGISTERS and torque_limit, raw), for a plant that runs the
+    AX-18A's own law (rlg_sim.ax18a).
     """
 
     goal_rad: float
     speed_limit_rad_s: float
     torque_enabled: bool
     torque_limit_nm: float
+    registers: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -200,6 +207,7 @@ class Ax18Servo:
         self.position_rad = 0.0
         self.velocity_rad_s = 0.0
         self.motor_torque_nm = 0.0
+        self.duty: float | None = None  # set by a plant that runs the AX-18A law
         self._saturated_s = 0.0
         self._overload = False
         self._shutdown = False
@@ -351,6 +359,7 @@ class Ax18Servo:
             speed_limit_rad_s=t.moving_speed_to_rad_s(self.get("moving_speed")),
             torque_enabled=bool(self.get("torque_enable")),
             torque_limit_nm=self.torque_limit_nm(),
+            registers={name: self.get(name) for name in _PLANT_REGISTERS},
         )
 
     # -- motion --------------------------------------------------------------------------------
@@ -388,16 +397,26 @@ class Ax18Servo:
         self._refresh_present()
 
     def set_present_state(self, position_rad: float, velocity_rad_s: float,
-                          torque_nm: float) -> None:
+                          torque_nm: float, duty: float | None = None,
+                          overload: bool = False) -> None:
+        """A plant's servo: its position [rad], speed [rad/s], motor torque [N m] and, from
+        a plant that runs the AX-18A law, its PWM duty (-1..1; the load register then reports
+        it, as the real servo does) and whether it has overloaded (the error bit, and the
+        alarm shutdown when alarm_shutdown has it)."""
         self.position_rad = position_rad
         self.velocity_rad_s = velocity_rad_s
         self.motor_torque_nm = torque_nm
+        self.duty = duty
+        if overload and not self._overload:
+            self._overload = True
+            self._check_alarm_shutdown()
         self._refresh_present()
 
     def _refresh_present(self) -> None:
         self._set("present_position", t.rad_to_ticks(self.position_rad))
         self._set("present_speed", t.rad_s_to_present_speed(self.velocity_rad_s))
-        self._set("present_load", t.nm_to_load(self.motor_torque_nm, self.model.stall_torque_nm))
+        self._set("present_load", t.nm_to_load(self.motor_torque_nm, self.model.stall_torque_nm)
+                  if self.duty is None else int(load_register(self.duty)))
         self._set("present_voltage", int(round(self.voltage_v * 10)) & 0xFF)
         self._set("present_temperature", int(round(self.temperature_c)) & 0xFF)
         moving = abs(self.velocity_rad_s) > 1e-3 or abs(
@@ -784,10 +803,13 @@ class ServoBusEmulator:
                 self.servo(i).external_motion = enabled
 
     def set_present_state(self, servo_id: int, position_rad: float, velocity_rad_s: float = 0.0,
-                          torque_nm: float = 0.0) -> None:
-        """Plant-driven servos: present position [rad], velocity [rad/s], motor torque [N m]."""
+                          torque_nm: float = 0.0, duty: float | None = None,
+                          overload: bool = False) -> None:
+        """Plant-driven servos: present position [rad], velocity [rad/s], motor torque [N m],
+        and from an AX-18A plant its duty and overload (Ax18Servo.set_present_state)."""
         with self._lock:
-            self.servo(servo_id).set_present_state(position_rad, velocity_rad_s, torque_nm)
+            self.servo(servo_id).set_present_state(position_rad, velocity_rad_s, torque_nm,
+                                                   duty, overload)
 
     def command(self, servo_id: int) -> ServoCommand:
         """Goal, speed limit, torque enable and torque limit the bus has set on a servo."""

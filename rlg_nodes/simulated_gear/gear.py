@@ -23,6 +23,7 @@ from rlg_nodes.drivers.servo_supervisor import CommandOutcome, SafetyConfig, Sup
 from rlg_nodes.input_checks import StampGate
 from rlg_nodes.sim_imu import SimulatedImu
 from rlg_nodes.simulated_gear.servo_link import PtyServoLink
+from rlg_sim.ax18a import with_registers
 from rlg_sim.params import Params
 from rlg_sim.plant import JOINT_NAMES, Plant
 from rlg_sim.stepper import LandingStepper
@@ -90,8 +91,13 @@ class SimulatedGear:
     def __init__(self, params: Params, *, imu_options: dict[str, Any], imu_rate_hz: float,
                  imu_seed: int, joint_map: ax.JointMap, command_timeout_s: float,
                  joint_states_rate_hz: float, truth_rate_hz: float,
-                 servo_link: PtyServoLink | None = None) -> None:
+                 servo_link: PtyServoLink | None = None,
+                 servo_calibration: ax.JointMap | None = None) -> None:
+        """servo_calibration: how the joints sit on their servos (servo_bridge's section),
+        the AX-18A model's position grid (default: the plant's, each servo centred on the
+        descent posture)."""
         self.params = params
+        self.servo_calibration = servo_calibration
         self.imu_options = imu_options
         self.imu_rate_hz = imu_rate_hz
         self.imu_seed = imu_seed
@@ -111,7 +117,9 @@ class SimulatedGear:
     # -- the scenario ---------------------------------------------------------------------
     def reset(self) -> None:
         """The gear at its start height in the descent posture, descending; `t` unchanged."""
-        plant = Plant(self.params)
+        cal = self.servo_calibration
+        plant = Plant(self.params, servo_calibration=None if cal is None else (
+            [c.zero_offset_rad for c in cal.joints], [c.direction for c in cal.joints]))
         q = plant.state.q.reshape(4)
         if self.servo_link is not None:
             self.servo_link.on_grid(q)
@@ -165,10 +173,24 @@ class SimulatedGear:
         self.stamps.max_age_s = seconds
 
     def sync_servo_link(self) -> None:
-        """The plant's joints -> the emulated servos; their goals -> the servo targets."""
-        s = self.plant.state
-        self.servo_link.sync(list(s.q.reshape(4)), [float(v) for v in s.qd.reshape(4)],
-                             [float(v) for v in s.tau.reshape(4)])
+        """The plant's joints -> the emulated servos; their goals -> the servo targets. With
+        the AX-18A model the servos' load registers report its duties and overloads, and the
+        registers servo_bridge wrote (compliance, torque limit, torque enable, speed) drive
+        the model's law."""
+        s, servos = self.plant.state, self.plant.servos
+        duties = overloads = None
+        if servos.on:
+            duties = [float(d) for d in servos.duty.reshape(4)]
+            overloads = list(servos.at_limit_s.reshape(4) >= servos.settings.overload_s)
+        commands = self.servo_link.sync(list(s.q.reshape(4)),
+                                        [float(v) for v in s.qd.reshape(4)],
+                                        [float(v) for v in s.tau.reshape(4)], duties, overloads)
+        if servos.on:
+            first = commands[0]
+            servos.settings = with_registers(servos.settings, first.registers,
+                                             first.speed_limit_rad_s)
+            powered = [c.torque_enabled and c.torque_limit_nm > 0 for c in commands]
+            servos.shutdown[...] = ~np.array(powered).reshape(servos.shutdown.shape)
 
     def _servo_targets(self) -> np.ndarray:
         if self.servo_link is not None:
@@ -210,8 +232,11 @@ class SimulatedGear:
         """What the servos report: positions [rad] on the tick grid, rates [rad/s], efforts
         [N m] through the load register; each in JOINT_NAMES order."""
         s = self.plant.state
-        return ([round(float(q) / ax.RAD_PER_TICK) * ax.RAD_PER_TICK for q in s.q.reshape(4)],
-                [float(v) for v in s.qd.reshape(4)],
+        positions = [round(float(q) / ax.RAD_PER_TICK) * ax.RAD_PER_TICK for q in s.q.reshape(4)]
+        if self.plant.servos.on:  # the registers' torque, as servo_bridge would publish it
+            return (positions, [float(v) for v in s.qd.reshape(4)],
+                    [float(e) for e in self.stepper.effort.reshape(4)])
+        return (positions, [float(v) for v in s.qd.reshape(4)],
                 [ax.load_to_nm(ax.nm_to_load(float(tq))) for tq in s.tau.reshape(4)])
 
     def truth(self) -> Truth:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from numpy.typing import NDArray
 
 from rlg_nodes.drivers import ax18_table as ax
-from rlg_nodes.emulators.ax18 import ServoBusEmulator
+from rlg_nodes.emulators.ax18 import ServoBusEmulator, ServoCommand
 
 
 class PtyServoLink:
@@ -55,13 +55,21 @@ class PtyServoLink:
             q[j] = cal.direction * (servo - cal.zero_offset_rad)
 
     def sync(self, positions: Sequence[float], rates: Sequence[float],
-             torques: Sequence[float]) -> None:
-        """Plant -> each servo's present state (joint rad, rad/s, N m); goals -> `targets`."""
+             torques: Sequence[float], duties: Sequence[float] | None = None,
+             overloads: Sequence[bool] | None = None) -> list[ServoCommand]:
+        """Plant -> each servo's present state (joint rad, rad/s, N m; an AX-18A plant's duty
+        in the servo frame and overload); goals -> `targets`. Returns what the bus has set on
+        each servo (ServoCommand), in joint order."""
         assert self.bus is not None, "PtyServoLink.sync before open"
+        commands = []
         for j, cal in enumerate(self.calibration.joints):
             d = cal.direction
-            self.bus.set_present_state(cal.servo_id, positions[j] / d + cal.zero_offset_rad,
-                                       rates[j] / d, torques[j] / d)
+            self.bus.set_present_state(
+                cal.servo_id, positions[j] / d + cal.zero_offset_rad, rates[j] / d,
+                torques[j] / d, None if duties is None else duties[j],
+                bool(overloads is not None and overloads[j]))
             cmd = self.bus.command(cal.servo_id)
             if cmd.torque_enabled:
                 self.targets[j] = cal.clamp(d * (cmd.goal_rad - cal.zero_offset_rad))
+            commands.append(cmd)
+        return commands
