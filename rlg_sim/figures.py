@@ -1,8 +1,9 @@
 """The paper's Figures 5-7 and the CSV time series of a landing.
 
-One function per figure, each taking plain arrays so the same code draws a simulated run
-(`rlg sim --out`) and, later, landings read back from bags. matplotlib is imported inside
-the functions (Agg backend) so importing this module stays cheap.
+One function per figure, each taking Traces (plain arrays), so the same code draws a simulated
+run (`rlg sim --out`) and landings read back from bags or run directories (`rlg plot`).
+write_csv writes a run's series as landing.csv, read_csv reads it back. matplotlib is imported
+inside the functions (Agg backend) so importing this module stays cheap.
 """
 
 from __future__ import annotations
@@ -152,33 +153,97 @@ def write_figures(traces: Sequence[Trace], out_dir: Path, fmt: str = "png",
     ]
 
 
+#: landing.csv's columns in file order: (column, series key, index or None). The index picks
+#: the leg (LEGS order) or joint (JOINT_NAMES order) of a per-leg or per-joint series; the
+#: base position, x + 1j y in the series, is two columns (index 0: x, 1: y). write_csv writes
+#: them and read_csv reads them back, so the names exist once. effort is what the servos
+#: report (tau, the joint torque, for the PID servos), duty their PWM duty.
+CSV_COLUMNS: tuple[tuple[str, str, int | None], ...] = (
+    ("t_s", "t", None),
+    ("roll_rad", "roll", None),
+    ("roll_measured_rad", "roll_measured", None),
+    ("lc_active", "lc_active", None),
+    ("height_change_m", "y_inc", None),
+    ("base_x_m", "base", 0),
+    ("base_y_m", "base", 1),
+    ("thrust_n", "thrust", None),
+    *((f"{leg}_{what}", key, j) for j, leg in enumerate(LEGS)
+      for key, what in (("leg_length", "leg_length_m"), ("normal", "normal_force_n"),
+                        ("friction", "friction_force_n"))),
+    *((f"{name}_{what}", key, j) for j, name in enumerate(JOINT_NAMES)
+      for key, what in (("q", "position_rad"), ("q_ref", "reference_rad"),
+                        ("tau", "effort_nm"), ("effort", "reported_effort_nm"),
+                        ("duty", "duty"))),
+)
+
+#: Series of CSV_COLUMNS that series (and CSVs) from before the servo models lack: written
+#: when the series has them, read when the file has them.
+CSV_OPTIONAL = frozenset({"effort", "duty"})
+
+
+def _csv_column(series: Mapping[str, NDArray], key: str, j: int | None, i: int) -> NDArray:
+    """One column of CSV_COLUMNS from batch entry i of the series."""
+    if key == "t":  # the one series without a batch axis
+        return series["t"]
+    x = series[key][:, i]
+    if key == "base":
+        return x.real if j == 0 else x.imag
+    return x if j is None else x[:, j]
+
+
 def write_csv(series: Mapping[str, NDArray], path: Path, i: int = 0) -> Path:
-    """Time series of batch entry i as CSV, SI units and radians, one row per control step."""
-    cols: list[tuple[str, NDArray]] = [
-        ("t_s", series["t"]),
-        ("roll_rad", series["roll"][:, i]),
-        ("roll_measured_rad", series["roll_measured"][:, i]),
-        ("lc_active", series["lc_active"][:, i].astype(int)),
-        ("height_change_m", series["y_inc"][:, i]),
-        ("base_x_m", series["base"][:, i].real),
-        ("base_y_m", series["base"][:, i].imag),
-        ("thrust_n", series["thrust"][:, i]),
-    ]
-    for j, leg in enumerate(LEGS):
-        cols.append((f"{leg}_leg_length_m", series["leg_length"][:, i, j]))
-        cols.append((f"{leg}_normal_force_n", series["normal"][:, i, j]))
-        cols.append((f"{leg}_friction_force_n", series["friction"][:, i, j]))
-    for j, name in enumerate(JOINT_NAMES):
-        cols.append((f"{name}_position_rad", series["q"][:, i, j]))
-        cols.append((f"{name}_reference_rad", series["q_ref"][:, i, j]))
-        cols.append((f"{name}_effort_nm", series["tau"][:, i, j]))
-        if "effort" in series:  # (series from before the servo models lack them)
-            cols.append((f"{name}_reported_effort_nm", series["effort"][:, i, j]))
-            cols.append((f"{name}_duty", series["duty"][:, i, j]))
+    """Time series of batch entry i as CSV (CSV_COLUMNS), SI units and radians, one row per
+    control step."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow([name for name, _ in cols])
-        data = np.column_stack([np.asarray(c, dtype=float) for _, c in cols])
+        cols = [c for c in CSV_COLUMNS if c[1] not in CSV_OPTIONAL or c[1] in series]
+        w.writerow([name for name, _, _ in cols])
+        data = np.column_stack([np.asarray(_csv_column(series, key, j, i), dtype=float)
+                                for _, key, j in cols])
         w.writerows(np.round(data, 9).tolist())
     return path
+
+
+def read_csv(path: Path) -> dict[str, NDArray]:
+    """The series write_csv wrote to `path`, as one batch entry (batch axis of 1).
+
+    "t" [s] (n,); the others (n, 1, ...) as rlg_sim.landing records them: roll,
+    roll_measured [rad], lc_active (bool), y_inc [m], base [m] (complex x + 1j y), thrust
+    [N], leg_length [m], normal and friction [N] (n, 1, 2), q, q_ref [rad], tau and effort
+    [N m] and duty (n, 1, 4); effort and duty only when the file has them (CSV_OPTIONAL).
+    ValueError, naming the file, for a file that is not such a CSV.
+    """
+    with path.open(newline="") as fh:
+        header = next(csv.reader(fh), [])
+    where = {name: k for k, name in enumerate(header)}
+    missing = [name for name, key, _ in CSV_COLUMNS
+               if name not in where and key not in CSV_OPTIONAL]
+    if missing:
+        raise ValueError(f"{path}: not a landing CSV of `rlg sim --out`, it has no column "
+                         f"{', '.join(missing[:3])}{' ...' if len(missing) > 3 else ''}")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:  # a short row, text in a number column
+        raise ValueError(f"{path}: cannot read the rows: {exc}") from exc
+    if data.size == 0:
+        raise ValueError(f"{path}: no rows under the header, the run recorded nothing")
+    if data.shape[1] != len(header):
+        raise ValueError(f"{path}: rows of {data.shape[1]} values under {len(header)} columns")
+    parts: dict[str, dict[int | None, NDArray]] = {}
+    absent = {key for name, key, _ in CSV_COLUMNS if name not in where}  # optional ones only
+    for name, key, j in CSV_COLUMNS:
+        if key not in absent:
+            parts.setdefault(key, {})[j] = data[:, where[name]]
+    out: dict[str, NDArray] = {}
+    for key, cols in parts.items():
+        if key == "t":
+            out[key] = cols[None]
+        elif key == "base":
+            out[key] = (cols[0] + 1j * cols[1])[:, None]
+        elif None in cols:
+            out[key] = cols[None][:, None]
+        else:
+            out[key] = np.column_stack([cols[j] for j in sorted(cols)])[:, None]
+    out["lc_active"] = out["lc_active"] > 0.5
+    return out
