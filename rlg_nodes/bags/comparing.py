@@ -1,7 +1,7 @@
 """Comparing landings: a bag's signals as a Trace, and two landings aligned at touchdown.
 
 - :func:`to_trace`: the :class:`rlg_sim.figures.Trace` of Figures 5-7 from a landing read
-  back from a bag.
+  back from a bag; :func:`aligned`, a trace with touchdown at 0 s (bags and runs alike).
 - :func:`compare`: two landings aligned at touchdown, per signal RMS and peak difference, lag
   by cross-correlation (:func:`lag_by_xcorr`) and the settle time (:func:`settle_time`) of
   each, and verdicts in words.
@@ -12,6 +12,7 @@ Times are seconds (0 at touchdown); angles radians, lengths metres, efforts N m.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,31 +34,41 @@ def _step_at(t: NDArray, event_t: NDArray, event_v: NDArray) -> NDArray:
     return np.where(k >= 0, event_v[np.clip(k, 0, None)], False)
 
 
+def aligned(trace: Trace, no_touchdown: str) -> Trace:
+    """The trace on a clock shifted so that its touchdown_s is at 0 s.
+
+    Every input of `rlg plot` and `rlg compare` (a bag, a run's landing.csv) is aligned by
+    this one function, so two of them line up at the same event. A trace without a
+    touchdown cannot be aligned: BagError with the message `no_touchdown`.
+    """
+    if trace.touchdown_s is None:
+        raise BagError(f"{no_touchdown}, cannot align it at touchdown")
+    return replace(trace, t=trace.t - trace.touchdown_s, touchdown_s=0.0)
+
+
 def to_trace(sig: LandingSignals, label: str, align: bool = True) -> Trace:
     """The Trace of Figures 5-7 on the joint_states times, roll interpolated onto them.
 
-    align=True shifts time so that touchdown is at 0 s (a bag without a touchdown cannot be
+    touchdown_s is the bag's (the first true `touchdown`, the detector's decision);
+    align=True shifts time so that it is at 0 s (a bag without a touchdown cannot be
     aligned: BagError).
     """
-    t0 = 0.0
-    if align:
-        if sig.touchdown_s is None:
-            raise BagError(f"{sig.path}: touchdown never became true in the bag, cannot "
-                           "align it at touchdown")
-        t0 = sig.touchdown_s
     t = sig.joint_t
     roll = np.interp(t, sig.roll_t, sig.roll) if len(sig.roll_t) else np.full(len(t), np.nan)
     lc = _step_at(t, sig.lc_t, sig.lc_active)
-    return Trace(
+    trace = Trace(
         label=label,
-        t=t - t0,
+        t=t,
         roll=roll,
         leg_length=sig.leg_length,
         q=sig.q,
         tau=sig.effort,
         lc_active=lc,
-        touchdown_s=None if sig.touchdown_s is None else sig.touchdown_s - t0,
+        touchdown_s=sig.touchdown_s,
     )
+    if not align:
+        return trace
+    return aligned(trace, f"{sig.path}: touchdown never became true in the bag")
 
 
 #: Signals compared: name, unit, how to take it from a Trace.
