@@ -1,4 +1,5 @@
-"""rosbag2 bags of landing tests, without ROS: writing, reading, comparing, repairing.
+"""rosbag2 bags of landing tests, without ROS: writing, reading, comparing, repairing; and
+the run directories `rlg plot` and `rlg compare` take beside bags.
 
 A bag is a rosbag2 directory (``metadata.yaml`` version 9 plus one MCAP file, the layout ROS 2
 Jazzy writes), written and read with the ``rosbags`` library; a bag whose writer died (no
@@ -16,6 +17,9 @@ One module per job, their public names re-exported here:
 - :mod:`.comparing`: :func:`to_trace`, and :func:`compare`, two landings aligned at
   touchdown, per signal RMS and peak difference, lag by cross-correlation and the settle time
   of each.
+- :mod:`.runs`: :func:`load_traces`, the Traces of `rlg plot` / `rlg compare`'s inputs, each
+  a bag or a run directory (`rlg sim --out`'s landing.csv, `rlg launch ... --out`'s bag/),
+  told apart by :func:`classify`; :func:`default_labels`, :func:`given_labels`.
 - :mod:`.repairing`: :func:`repair`, rewrite a valid bag from the complete chunks of a damaged
   one; :func:`scan_counts`.
 
@@ -23,10 +27,28 @@ Times are nanoseconds in the bag and seconds in the signals; angles are radians,
 metres, efforts N m.
 """
 
-from .comparing import LEVEL_TOLERANCE_RAD, SIGNALS, compare, lag_by_xcorr, settle_time, to_trace
+from .comparing import (
+    LEVEL_TOLERANCE_RAD,
+    SIGNALS,
+    aligned,
+    compare,
+    lag_by_xcorr,
+    settle_time,
+    to_trace,
+)
 from .format import BagError, BagWriteError, mcap_path
 from .reading import BagInfo, LandingSignals, bag_info, iter_messages, read_landing
 from .repairing import RepairReport, repair, scan_counts
+from .runs import (
+    InputError,
+    LandingInput,
+    classify,
+    default_labels,
+    given_labels,
+    load_traces,
+    read_input,
+    read_run_csv,
+)
 from .writing import MAX_CHUNK_BYTES, BagWriter, qos_from_rclpy
 
 __all__ = [
@@ -37,15 +59,24 @@ __all__ = [
     "BagWriteError",
     "BagInfo",
     "BagWriter",
+    "InputError",
+    "LandingInput",
     "LandingSignals",
     "RepairReport",
+    "aligned",
     "bag_info",
+    "classify",
     "compare",
+    "default_labels",
+    "given_labels",
     "iter_messages",
     "lag_by_xcorr",
+    "load_traces",
     "mcap_path",
     "qos_from_rclpy",
+    "read_input",
     "read_landing",
+    "read_run_csv",
     "repair",
     "scan_counts",
     "settle_time",

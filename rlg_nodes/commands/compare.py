@@ -1,4 +1,4 @@
-"""`rlg compare`: two recorded landings side by side, aligned at touchdown, in numbers."""
+"""`rlg compare`: two landings (bags or run directories) side by side, aligned at touchdown."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from .plot import load_traces
+from .plot import INPUT_HELP, LABEL_HELP
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,18 +17,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Align two landings at touchdown and report per signal (roll, leg "
         "lengths, joint angles and efforts) the RMS and peak difference of B - A, the lag of "
         "B behind A (cross-correlation; positive: B reacts later) and the settle time of "
-        "each, as a table or JSON (SI units: rad, m, N m).")
-    p.add_argument("a", type=Path, metavar="SIM_BAG", help="reference landing (A)")
-    p.add_argument("b", type=Path, metavar="TEST_BAG", help="landing compared with it (B)")
+        "each, as a table or JSON (SI units: rad, m, N m). Each landing is a bag or a run "
+        "directory (`rlg sim --out`, `rlg launch ... --out`).")
+    p.add_argument("a", type=Path, metavar="A", help=f"reference landing: {INPUT_HELP}")
+    p.add_argument("b", type=Path, metavar="B", help="landing compared with it, the same kinds")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument("--label", action="append", default=None, metavar="NAME", help=LABEL_HELP)
     p.add_argument("--labels", default=None, metavar="A,B",
-                   help="names of the two landings (default: the bag names)")
+                   help="both names at once, comma-separated (instead of --label)")
     p.add_argument("--roll-source", choices=("auto", "sim", "imu"), default="auto",
-                   help="roll from sim/roll, imu/data or auto (sim/roll when recorded)")
+                   help="roll from sim/roll, imu/data or auto (sim/roll when recorded); in "
+                   "a run: its true roll, or imu its roll estimate")
     p.add_argument("--max-lag", type=float, default=0.3, metavar="S",
                    help="largest lag searched by the cross-correlation [s]")
     p.add_argument("--config", type=Path, default=None,
-                   help="parameter file with the leg lengths (default: the package's)")
+                   help="parameter file with the leg lengths for bags (default: the "
+                   "package's; a run has its own)")
     p.set_defaults(func=run)
 
 
@@ -59,19 +63,19 @@ def _table(c: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.bags import BagError, compare
+    from rlg_nodes.bags import BagError, classify, compare, given_labels, load_traces
     from rlg_sim.config import ConfigError
 
-    labels = args.labels.split(",") if args.labels else None
-    if labels is not None and len(labels) != 2:
-        print("rlg compare: --labels needs two names, A,B", file=sys.stderr)
-        return 2
+    inputs = [args.a, args.b]
     try:
-        a, b = load_traces([args.a, args.b], labels, True, args.roll_source, args.config)
+        labels = given_labels(args.label, args.labels, len(inputs))
+        a, b = load_traces(inputs, labels, align=True, roll_source=args.roll_source,
+                           config=args.config)
         result = compare(a, b, max_lag_s=args.max_lag)
     except (BagError, ConfigError) as exc:
         print(f"rlg compare: {exc}", file=sys.stderr)
         return 2
-    result["bags"] = [str(args.a), str(args.b)]
+    result["bags"] = [str(p) for p in inputs]  # the inputs as given (the key predates runs)
+    result["kinds"] = [classify(p).kind for p in inputs]
     print(json.dumps(result) if args.json else _table(result))
     return 0

@@ -1,4 +1,4 @@
-"""`rlg plot`: the paper's Figures 5-7 from one or more recorded bags, overlaid."""
+"""`rlg plot`: the paper's Figures 5-7 from recorded bags and run directories, overlaid."""
 
 from __future__ import annotations
 
@@ -6,55 +6,50 @@ import argparse
 import sys
 from pathlib import Path
 
+#: Help for an input, shared by `rlg plot` and `rlg compare`.
+INPUT_HELP = ("a bag directory, or a run directory of `rlg sim --out` (landing.csv) or "
+              "`rlg launch ... --out` (bag/)")
+#: Help for the labels, shared by `rlg plot` and `rlg compare`.
+LABEL_HELP = ("legend label of the next input; give it once per input, in order (default: "
+              "the run directory's name, or the bag's)")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "plot", help="draw Figures 5-7 from recorded bags",
+        "plot", help="draw Figures 5-7 from recorded bags and simulation runs",
         description="Draw the paper's Figures 5-7 (base inclination with the level-controller "
-        "trigger and leg lengths; joint angles; joint torques) from one or more bags, each in "
-        "its own colour with a legend, aligned at touchdown. Uses the same drawing code as "
-        "`rlg sim --out`.")
-    p.add_argument("bags", type=Path, nargs="+", metavar="BAG", help="bag directories")
+        "trigger and leg lengths; joint angles; joint torques) from one or more landings, "
+        "each in its own colour with a legend, aligned at the detected touchdown. A landing "
+        "is a bag or a run directory (`rlg sim --out`, `rlg launch ... --out`), so two "
+        "simulations, or a simulation and a prototype's bag, overlay. Uses the same drawing "
+        "code as `rlg sim --out`.")
+    p.add_argument("inputs", type=Path, nargs="+", metavar="INPUT", help=INPUT_HELP)
     p.add_argument("--out", type=Path, default=Path("."), metavar="DIR",
                    help="directory for the figures (default: the current one)")
     p.add_argument("--format", choices=("png", "svg"), default="png", help="figure format")
+    p.add_argument("--label", action="append", default=None, metavar="NAME", help=LABEL_HELP)
     p.add_argument("--labels", default=None, metavar="A,B,...",
-                   help="legend labels, comma-separated (default: the bag names)")
+                   help="all legend labels at once, comma-separated (instead of --label)")
     p.add_argument("--no-align", action="store_true",
-                   help="plot on each bag's own clock instead of aligning at touchdown")
+                   help="plot on each landing's own clock instead of aligning at touchdown")
     p.add_argument("--roll-source", choices=("auto", "sim", "imu"), default="auto",
                    help="roll from sim/roll (true), imu/data (measured) or auto (sim/roll "
-                   "when recorded)")
+                   "when recorded); in a run: its true roll, or imu its roll estimate")
     p.add_argument("--config", type=Path, default=None,
-                   help="parameter file with the leg lengths (default: the package's)")
+                   help="parameter file with the leg lengths for bags (default: the "
+                   "package's; a run has its own)")
     p.set_defaults(func=run)
 
 
-def load_traces(bags: list[Path], labels: list[str] | None, align: bool, roll_source: str,
-                config: Path | None):
-    """Traces of the bags (rlg_sim.figures.Trace); BagError names a bag that cannot be read."""
-    from rlg_nodes.bags import read_landing, to_trace
-    from rlg_sim.params import load_params
-
-    leg = load_params(config).leg
-    labels = labels or [b.resolve().name for b in bags]
-    return [to_trace(read_landing(b, leg=leg, roll_source=roll_source), label, align=align)
-            for b, label in zip(bags, labels, strict=True)]
-
-
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.bags import BagError
+    from rlg_nodes.bags import BagError, given_labels, load_traces
     from rlg_sim.config import ConfigError
     from rlg_sim.figures import TIME_FROM_TOUCHDOWN, TIME_LABEL, write_figures
 
-    labels = args.labels.split(",") if args.labels else None
-    if labels is not None and len(labels) != len(args.bags):
-        print(f"rlg plot: --labels has {len(labels)} labels for {len(args.bags)} bags",
-              file=sys.stderr)
-        return 2
     try:
-        traces = load_traces(args.bags, labels, not args.no_align, args.roll_source,
-                             args.config)
+        labels = given_labels(args.label, args.labels, len(args.inputs))
+        traces = load_traces(args.inputs, labels, align=not args.no_align,
+                             roll_source=args.roll_source, config=args.config)
         files = write_figures(traces, args.out, args.format,
                               TIME_LABEL if args.no_align else TIME_FROM_TOUCHDOWN)
     except (BagError, ConfigError) as exc:
