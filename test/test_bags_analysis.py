@@ -33,6 +33,7 @@ from rlg_nodes.bags import (
     repair,
     to_trace,
 )
+from rlg_sim import load_params
 from rlg_sim.figures import Trace
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -215,6 +216,79 @@ def test_compare_8_against_12_degrees_has_the_expected_signs(landings):
     table = _rlg("compare", str(b8), str(b12))
     assert table.returncode == 0, table.stderr
     assert "left_leg_length" in table.stdout and "the right leg moves more" in table.stdout
+
+
+def test_a_simulation_run_and_the_bag_of_its_landing_line_up(landings, tmp_path):
+    """`rlg sim --out` of the landing the 12 degree bag replays: compared, the two differ by
+    the bag's sampling only, and are aligned at the same detected touchdown."""
+    bag, result = landings[12.0]
+    run = tmp_path / "sim12"
+    r = _rlg("sim", "--slope", "12", "--duration", f"{DURATION_S:g}", "--out", str(run))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["lc_trigger_s"] == result["summary"]["lc_trigger_s"]  # the same landing
+    r = _rlg("compare", str(run), str(bag), "--json")
+    assert r.returncode == 0, r.stderr
+    c = json.loads(r.stdout)
+    assert c["kinds"] == ["sim_run", "bag"] and c["labels"] == ["sim12", "slope12"]
+    # The bag's touchdown comes with the first replayed row at or after the run's detection
+    # (rows every `step` control periods): the bag is aligned that much later, so it seems
+    # to react that much earlier, and by nothing else.
+    dt = load_params().control_dt
+    step = int(round(1.0 / (RATE_HZ * dt)))
+    detect = int(round(summary["lc_trigger_s"] / dt))
+    late_s = (step * result["touchdown_row"] - detect) * dt
+    assert 0.0 <= late_s < step * dt
+    s = c["signals"]
+    for name in ("roll", "left_leg_length", "right_leg_length"):
+        assert s[name]["lag_s"] == pytest.approx(-late_s, abs=0.0011), name
+    for leg in ("left", "right"):  # at the window's end, a few ms apart on the landing's clock
+        key = f"{leg}_leg_length"
+        assert s[key]["b"]["final"] == pytest.approx(s[key]["a"]["final"], abs=1e-4)
+        assert s[key]["rms_diff"] < 5e-4
+    assert s["roll"]["b"]["excursion"] == pytest.approx(s["roll"]["a"]["excursion"],
+                                                        abs=math.radians(0.05))
+    assert s["roll"]["b"]["settle_s"] == pytest.approx(s["roll"]["a"]["settle_s"],
+                                                       abs=step * dt + late_s)
+    out = tmp_path / "fig"
+    r = _rlg("plot", str(run), str(bag), "--out", str(out), "--format", "svg")
+    assert r.returncode == 0, r.stderr
+    fig5 = (out / "fig5_inclination_legs.svg").read_text()
+    assert "sim12 roll" in fig5 and "slope12 roll" in fig5
+
+
+def test_launch_run_directories_are_named_after_the_run(landings, tmp_path):
+    """Two `rlg launch sim --out runs/A` and `runs/B` directories (their bags at runs/*/bag)
+    show as A and B, not bag and bag, in the JSON, the table and the verdicts."""
+    runs = tmp_path / "runs"
+    for name, slope in (("A", 8.0), ("B", 12.0)):
+        shutil.copytree(landings[slope][0], runs / name / "bag")
+        (runs / name / "summary.json").write_text(json.dumps(landings[slope][1]["summary"]))
+    a, b = str(runs / "A" / "bag"), str(runs / "B" / "bag")
+    r = _rlg("compare", a, b, "--json")
+    assert r.returncode == 0, r.stderr
+    c = json.loads(r.stdout)
+    assert c["labels"] == ["A", "B"] and c["kinds"] == ["bag", "bag"]
+    assert any(v.startswith("the left leg moves more in B: ") for v in c["verdicts"])
+    assert not any("bag" in v for v in c["verdicts"])
+    table = _rlg("compare", a, b)
+    assert table.returncode == 0, table.stderr
+    assert table.stdout.startswith("A = A, B = B;")
+    # the run directories themselves, as `rlg launch --out` names them
+    r = _rlg("compare", str(runs / "A"), str(runs / "B"), "--json")
+    assert r.returncode == 0, r.stderr
+    c = json.loads(r.stdout)
+    assert c["labels"] == ["A", "B"] and c["kinds"] == ["launch_run", "launch_run"]
+    out = tmp_path / "fig"
+    r = _rlg("plot", a, b, "--out", str(out), "--format", "svg")
+    assert r.returncode == 0, r.stderr
+    fig5 = (out / "fig5_inclination_legs.svg").read_text()
+    assert "A roll" in fig5 and "B roll" in fig5 and "bag roll" not in fig5
+    # the same run name under two parents: told apart by the parent
+    shutil.copytree(runs / "A", tmp_path / "other" / "A")
+    r = _rlg("compare", a, str(tmp_path / "other" / "A" / "bag"), "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["labels"] == ["runs/A", "other/A"]
 
 
 def _messages(bag: Path, *topics: str) -> dict[str, list]:
