@@ -10,10 +10,10 @@ An input is one of three kinds (:func:`classify`):
 
 Both readers end in the same Trace, aligned by the same :func:`.comparing.aligned` at the
 detected touchdown: in a bag the first true ``touchdown`` (the detector's decision), in a
-run the first period the level controller is on (the detector's decision there; the test
-publishers replay a run's ``touchdown`` at that row too). :func:`default_labels` names the
-inputs for legends and verdicts. Times in seconds, angles radians, lengths metres, efforts
-N m. No ROS here: bags are read with rosbags.
+run the end of the first period the level controller is on (it switches on in the period
+the detector fires), so a run and a bag of the same landing line up at the same event.
+:func:`default_labels` names the inputs for legends and verdicts. Times in seconds, angles
+radians, lengths metres, efforts N m. No ROS here: bags are read with rosbags.
 """
 
 from __future__ import annotations
