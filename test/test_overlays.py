@@ -8,6 +8,7 @@ records bags through the node graph's topics.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import subprocess
@@ -27,6 +28,7 @@ from rlg_nodes.bags import (
 )
 from rlg_sim import load_params
 from rlg_sim.metrics import LEVEL_TOLERANCE_RAD, leg_vertical_length, settle_time
+from rlg_sim.plant import JOINT_NAMES
 
 PARAMS = load_params()
 DT = PARAMS.control_dt
@@ -140,6 +142,37 @@ def test_compare_a_run_with_itself_finds_no_difference(runs):
         assert entry["rms_diff"] == 0.0 and entry["peak_diff"] == 0.0
         assert entry["lag_s"] == 0.0
     assert c["verdicts"][0].startswith("slope12 and slope12 (2) react at the same time")
+
+
+def test_two_servo_models_compare_on_what_the_servos_report(runs, tmp_path):
+    """A PID run against an AX-18A run of the same landing: the efforts compared are the
+    servos' reported ones (as joint_states carries them in a bag), not the joint torque."""
+    pid = runs[12.0][0]
+    ax = tmp_path / "ax18a"
+    r = _rlg("sim", "--slope", "12", *RUN_ARGS, "--servo-model", "ax18a", "--out", str(ax))
+    assert r.returncode == 0, r.stderr
+    with (ax / "landing.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    reported = np.array([[float(row[f"{j}_reported_effort_nm"]) for j in JOINT_NAMES]
+                         for row in rows])
+    torque = np.array([[float(row[f"{j}_effort_nm"]) for j in JOINT_NAMES] for row in rows])
+    assert np.max(np.abs(reported - torque)) > 0.01  # the load register is not the torque
+    tr = read_run_csv(ax / "landing.csv", "ax18a")
+    np.testing.assert_array_equal(tr.tau, reported)
+    r = _rlg("compare", str(pid), str(ax), "--json")
+    assert r.returncode == 0, r.stderr
+    c = json.loads(r.stdout)
+    assert c["labels"] == ["slope12", "ax18a"]
+    assert c["signals"]["roll"]["rms_diff"] > 0.0  # the two models land differently
+    # a CSV from before the servo models (no reported effort, no duty) reads its torque
+    old = tmp_path / "old"
+    old.mkdir()
+    keep = [k for k in rows[0] if not k.endswith(("_reported_effort_nm", "_duty"))]
+    with (old / "landing.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, keep, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    np.testing.assert_array_equal(read_run_csv(old / "landing.csv", "old").tau, torque)
 
 
 def test_label_per_input_and_the_counts(runs, tmp_path):

@@ -88,7 +88,9 @@ def read_run_csv(csv_path: Path, label: str, roll_source: str = "auto") -> Trace
     """The Trace of an `rlg sim --out` run from its landing.csv, on the run's clock [s].
 
     roll_source: "sim" or "auto" the true roll, "imu" the controller's estimate (as
-    read_landing takes them from a bag). The leg lengths are the run's own (its
+    read_landing takes them from a bag). The efforts [N m] are what the servos report (the
+    CSV's reported effort; its joint torque in a CSV from before the servo models), as in a
+    bag's joint_states. The leg lengths are the run's own (its
     rlg_sim.metrics.leg_vertical_length, written to the CSV with the run's leg), so they do
     not depend on the parameter file given to `rlg plot`. touchdown_s is the detected
     touchdown: the end of the first control period with the level controller on (None
@@ -104,6 +106,9 @@ def read_run_csv(csv_path: Path, label: str, roll_source: str = "auto") -> Trace
         series["roll"] = series[_RUN_ROLL[roll_source]]
     except KeyError:
         raise InputError(f"roll source {roll_source!r}: expected auto, sim or imu") from None
+    # The efforts a bag holds are what the servos report (joint_states), so a run's are too
+    # where it has them (the AX-18A's load register; the PID servos report tau itself).
+    series["tau"] = series.get("effort", series["tau"])
     on = np.flatnonzero(series["lc_active"][:, 0])
     touchdown_s = float(series["t"][on[0]]) if len(on) else None
     return trace_from_series(series, label, touchdown_s)
