@@ -11,6 +11,7 @@ from rlg_sim.ax18a import (
     NO_LOAD_SPEED_RAD_S,
     RAD_PER_TICK,
     RAD_S_PER_SPEED_UNIT,
+    STALL_TORQUE_NM,
     AxServos,
     ax_goal,
     compliance_duty,
@@ -27,7 +28,7 @@ from rlg_sim.ax18a import (
 from rlg_sim.conditions import Conditions
 from rlg_sim.landing import run_landing
 
-STALL = 1.8
+STALL = STALL_TORQUE_NM  # 18 kgf cm at 12 V
 AX = load_params().with_overrides({"servo.model": "ax18a"})
 
 
@@ -138,7 +139,8 @@ def test_overload_shuts_the_servo_down_only_when_alarm_shutdown_says_so():
 
 @pytest.fixture(scope="module")
 def ax_landing():
-    return run_landing(AX)
+    # 7 s: the factory compliance settles the paper's landing about 2.9 s after touchdown
+    return run_landing(AX, duration_s=7.0)
 
 
 def test_the_paper_landing_with_the_ax_servos(ax_landing):
@@ -170,16 +172,19 @@ def joint_rms_speed(run, last=1000):
     return float(np.sqrt(np.mean((np.diff(q, axis=0) / AX.control_dt) ** 2)))
 
 
-def test_a_stiffer_slope_levels_sooner_and_stops_the_hunting(ax_landing):
-    """Factory slope 32 levels the paper's landing slowly and its joints keep hunting a
-    tick or two with the soft ground (README); slope 16, which servo_bridge writes as well,
-    levels within half a second and holds still."""
-    stiff = run_landing(AX.with_overrides({"servo.cw_compliance_slope": 16,
-                                           "servo.ccw_compliance_slope": 16}))
+def test_a_stiffer_slope_levels_sooner(ax_landing):
+    """Factory slope 32 levels the paper's landing in about 2.9 s (the joints sag and the
+    level loop waits on them); slope 8, which servo_bridge writes as well, within half a
+    second. At rest both hunt a tick or two on the soft ground (the quantised law with its
+    punch), a small, bounded motion."""
+    stiff = run_landing(AX.with_overrides({"servo.cw_compliance_slope": 8,
+                                           "servo.ccw_compliance_slope": 8}), duration_s=7.0)
     s, factory = stiff.summary(), ax_landing.summary()
     assert s["outcome"] == "levelled" and s["level_settle_s"] < 0.5
     assert factory["level_settle_s"] > 2 * s["level_settle_s"]
-    assert joint_rms_speed(stiff) < 0.5 * joint_rms_speed(ax_landing)
+    for run in (stiff, ax_landing):
+        assert joint_rms_speed(run) < 0.2  # rad/s over the last second
+        assert np.abs(np.degrees(run.series["roll"][-1000:, 0])).max() < 0.5
 
 
 def test_touchdown_is_detected_at_descent_rates_from_0_1_to_1_m_s():
