@@ -200,3 +200,44 @@ def test_touchdown_is_detected_at_descent_rates_from_0_1_to_1_m_s():
     # dead band: about 0.09 s late (the PID: 0.05 s); from 0.3 m/s within a few periods.
     assert (late < 0.12).all()
     assert (late[rates >= 0.3] < 0.015).all()
+
+
+def test_the_emulator_and_the_plant_give_the_same_registers(tmp_path):
+    """The same motion of the plant's AX-18A joints, read by the real SDK from the emulated
+    servos on the pty: the same present position, speed and load registers as the model's,
+    and the bridge's effort is the model's reported effort."""
+    from rlg_nodes.drivers import ax18_table as t
+    from rlg_nodes.drivers.dynamixel_bus import BusConfig, DynamixelBus
+    from rlg_nodes.simulated_gear.servo_link import PtyServoLink
+
+    cal = t.JointMap.from_parameters(
+        ("left_hip", "left_knee", "right_hip", "right_knee"),
+        {"servo_ids": [1, 2, 3, 4], "zero_offsets_rad": [-2.58, 1.29, 2.58, -1.29],
+         "directions": [1, 1, -1, -1], "lower_limits_rad": [1.2, -2.6, 1.2, -2.6],
+         "upper_limits_rad": [3.0, -0.2, 3.0, -0.2]})
+    offsets = [c.zero_offset_rad for c in cal.joints]
+    directions = [c.direction for c in cal.joints]
+    plant_servos = AxServos(settings_from_registers(offset=offsets, direction=directions),
+                            np.zeros((1, 2, 2)))
+    rng = np.random.default_rng(3)
+    q = np.array([2.6, -1.3, 2.5, -1.2]) + rng.uniform(-0.1, 0.1, 4)
+    qd = rng.uniform(-3.0, 3.0, 4)
+    plant_servos.duty[...] = rng.uniform(-0.9, 0.9, 4).reshape(1, 2, 2)
+    effort = plant_servos.report(qd.reshape(1, 2, 2), 0.001).reshape(4)
+    link = PtyServoLink(cal, str(tmp_path / "ttyAX"))
+    link.open()
+    bus = DynamixelBus(BusConfig(port=str(tmp_path / "ttyAX"), servo_ids=(1, 2, 3, 4)))
+    try:
+        link.sync(list(q), list(qd), [0.0] * 4, list(plant_servos.duty.reshape(4)))
+        bus.open()
+        readings = bus.read_feedback()
+    finally:
+        bus.close()
+        link.close()
+    for k, r in enumerate(readings):
+        assert r.ok, r
+        d = directions[k]
+        assert r.feedback.position_ticks == position_ticks(offsets[k] + d * q[k])
+        assert r.feedback.speed_raw == speed_register(d * qd[k])
+        assert r.feedback.load_raw == load_register(plant_servos.duty.reshape(4)[k])
+        assert d * r.feedback.effort_nm == pytest.approx(effort[k], abs=1e-12)
