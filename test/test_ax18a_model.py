@@ -174,15 +174,18 @@ def joint_rms_speed(run, last=1000):
 
 def test_a_stiffer_slope_levels_sooner(ax_landing):
     """Factory slope 32 levels the paper's landing in about 2.9 s (the joints sag and the
-    level loop waits on them); slope 8, which servo_bridge writes as well, within half a
-    second. At rest both hunt a tick or two on the soft ground (the quantised law with its
-    punch), a small, bounded motion."""
-    stiff = run_landing(AX.with_overrides({"servo.cw_compliance_slope": 8,
-                                           "servo.ccw_compliance_slope": 8}), duration_s=7.0)
+    level loop waits on them); slope 16, which servo_bridge writes as well, within a second.
+    At rest both hunt a tick or two on the soft ground (the quantised law with its punch), a
+    small, bounded motion; in flight slope 16's hunting stays under the detector's
+    threshold (slope 8's does not: README)."""
+    stiff = run_landing(AX.with_overrides({"servo.cw_compliance_slope": 16,
+                                           "servo.ccw_compliance_slope": 16}), duration_s=7.0)
     s, factory = stiff.summary(), ax_landing.summary()
-    assert s["outcome"] == "levelled" and s["level_settle_s"] < 0.5
+    assert s["outcome"] == "levelled" and s["level_settle_s"] < 1.0
     assert factory["level_settle_s"] > 2 * s["level_settle_s"]
     for run in (stiff, ax_landing):
+        summary = run.summary()
+        assert 0 <= summary["lc_trigger_s"] - summary["touchdown_s"] < 0.02  # none in flight
         assert joint_rms_speed(run) < 0.2  # rad/s over the last second
         assert np.abs(np.degrees(run.series["roll"][-1000:, 0])).max() < 0.5
 
