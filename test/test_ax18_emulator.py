@@ -250,6 +250,54 @@ def test_overload_back_drives_and_shuts_down_until_rearmed(emu, port):
     assert ph.write2ByteTxRx(port, 3, 34, 1023) == (sdk.COMM_SUCCESS, 0), "re-armed"
 
 
+@pytest.fixture
+def ax_port():
+    """One servo that moves by the simulation's AX-18A model (ServoModel(law="ax18a"))."""
+    e = ServoBusEmulator((1,), clock="stepped", model=ax18.ServoModel(law="ax18a"))
+    p = e.served_port()
+    assert p.openPort()
+    yield e, p
+    p.closePort()
+    e.close()
+
+
+def test_ax18a_law_holds_a_load_inside_the_compliance_band(ax_port):
+    """The law on the registers as written: the output reaches the goal, sags under an
+    external load until the duty holds it (inside margin + slope), and the load register
+    reads that duty, not the torque."""
+    emu, port = ax_port
+    ph.write1ByteTxRx(port, 1, 24, 1)
+    goal = t.rad_to_ticks(0.4)
+    ph.write2ByteTxRx(port, 1, 30, goal)
+    emu.advance(0.6)
+    pos = ph.read2ByteTxRx(port, 1, 36)[0]
+    assert abs(pos - goal) <= 1  # the margin: no output within a tick
+    emu.set_external_torque(1, -0.5)  # a load pushing CW
+    emu.advance(1.0)
+    pos = ph.read2ByteTxRx(port, 1, 36)[0]
+    assert 1 < goal - pos < 1 + 32, "sagged, but inside the slope"
+    load = ph.read2ByteTxRx(port, 1, 40)[0]
+    duty = t.register_value(load) / 1023
+    # holding 0.5 N m at rest: duty x stall torque = load + friction's share (<= 0.03 N m)
+    assert duty * t.STALL_TORQUE_NM == pytest.approx(0.5, abs=0.04)
+    assert ph.read2ByteTxRx(port, 1, 38)[0] & 0x3FF <= 2, "at rest"
+    # a softer slope register, written over the bus, sags further under the same load (CCW:
+    # the error's side, the output being pushed CW of its goal)
+    ph.write1ByteTxRx(port, 1, 29, 128)
+    emu.advance(1.0)
+    assert goal - ph.read2ByteTxRx(port, 1, 36)[0] > goal - pos
+
+
+def test_ax18a_law_overloads_when_the_duty_stays_at_its_limit(ax_port):
+    emu, port = ax_port
+    ph.write1ByteTxRx(port, 1, 24, 1)
+    ph.write2ByteTxRx(port, 1, 30, 512)
+    emu.set_external_torque(1, 2.5)  # more than the motor can hold
+    emu.advance(emu.servo(1).model.overload_delay_s + 0.1)
+    assert ph.read1ByteTxRx(port, 1, 24)[2] & t.ERROR_MASK["overload"]
+    assert ph.read2ByteTxRx(port, 1, 34)[0] == 0, "the factory alarm shutdown"
+
+
 def test_condition_bits_voltage_and_heat(emu, port):
     emu.set_voltage(2, 5.5)
     assert ph.ping(port, 2)[2] == t.ERROR_MASK["input_voltage"]

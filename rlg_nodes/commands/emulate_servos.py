@@ -27,6 +27,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "the return delay")
     p.add_argument("--link", default=None, metavar="PATH",
                    help="also keep a symlink at PATH pointing to the pty")
+    p.add_argument("--law", choices=("first_order", "ax18a"), default="first_order",
+                   help="how the servos move: first_order (a time constant, the default) or "
+                   "ax18a (the simulation's AX-18A model: the compliance registers as written, "
+                   "PWM duty, the motor; the load register then reports the duty)")
     p.set_defaults(func=run)
 
 
@@ -34,7 +38,7 @@ _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.emulators.ax18 import ServoBusEmulator
+    from rlg_nodes.emulators.ax18 import ServoBusEmulator, ServoModel
 
     # SIGINT and SIGTERM (launchers and test harnesses send both) are blocked from here on
     # and taken by sigwait below: one that comes while the pty is being set up, or while the
@@ -45,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         emulator = ServoBusEmulator(args.ids, baud=args.baud,
                                     return_delay_us=args.return_delay_us,
-                                    realistic_timing=args.timing, link_path=args.link)
+                                    realistic_timing=args.timing, link_path=args.link,
+                                    model=ServoModel(law=args.law))
     except ValueError as exc:
         print(f"rlg emulate-servos: {exc}", file=sys.stderr)
         return 2

@@ -6,6 +6,10 @@ ranges from :mod:`rlg_nodes.drivers.ax18_table`), a first-order position servo w
 torque limits, and a load register that reflects an external torque set by the caller.
 
 Motion
+- ``ax18a``: the AX-18A model of the simulation (rlg_sim.ax18a: the compliance law on the
+  registers the bus wrote, PWM duty, the motor's torque-speed line, friction) drives an output
+  of ``load_inertia_kg_m2`` against the external torque set by the caller; the load register
+  reports the duty, and a duty at its limit for ``overload_delay_s`` is an overload.
 - ``first_order`` (default): the present position follows the goal with time constant
   ``tau_s``, at most at the moving speed (0 = the no-load speed, reduced linearly with load);
   an external torque above the torque limit back-drives the servo and, after
@@ -45,7 +49,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 from rlg_nodes.drivers import ax18_table as t
-from rlg_sim.ax18a import load_register
+from rlg_sim.ax18a import joint_drive, load_register, settings_from_registers, with_registers
+
+#: How the emulated servos move on their own (ServoModel.law).
+MOTION_LAWS = ("first_order", "ax18a")
+#: Longest step of the ax18a motion [s]: the law and the load's inertia need the plant's step.
+_AX_STEP_S = 5e-4
 
 #: The registers a plant running the AX-18A law reads (ServoCommand.registers).
 _PLANT_REGISTERS = (*t.COMPLIANCE_REGISTERS, "torque_limit")
@@ -188,6 +197,16 @@ class ServoModel:
     overload_delay_s: float = 0.2  # saturated this long -> overload error
     stall_torque_nm: float = t.STALL_TORQUE_NM
     no_load_speed_rad_s: float = t.NO_LOAD_SPEED_RAD_S
+    law: str = "first_order"  # or "ax18a": rlg_sim.ax18a's model (module docstring)
+    # ax18a: what the output drives, kg m^2 (CHOICE: about a leg of the gear about its hip)
+    load_inertia_kg_m2: float = 0.005
+    friction_nm: float = 0.03  # ax18a: gear friction at the output (config servo.friction_nm)
+
+    def __post_init__(self) -> None:
+        if self.law not in MOTION_LAWS:
+            raise ValueError(f"law {self.law!r}: expected one of {', '.join(MOTION_LAWS)}")
+        if not self.load_inertia_kg_m2 > 0:
+            raise ValueError(f"load_inertia_kg_m2 = {self.load_inertia_kg_m2!r}: expected > 0")
 
 
 class Ax18Servo:
@@ -207,7 +226,13 @@ class Ax18Servo:
         self.position_rad = 0.0
         self.velocity_rad_s = 0.0
         self.motor_torque_nm = 0.0
-        self.duty: float | None = None  # set by a plant that runs the AX-18A law
+        self.duty: float | None = None  # set by the AX-18A law (a plant's, or the ax18a motion)
+        # the ax18a motion's settings (the registers fill them in) and internal goal [rad]
+        self._ax = settings_from_registers(friction_nm=self.model.friction_nm,
+                                           stall_torque_nm=self.model.stall_torque_nm,
+                                           no_load_speed_rad_s=self.model.no_load_speed_rad_s,
+                                           overload_s=self.model.overload_delay_s)
+        self._ax_goal = 0.0
         self._saturated_s = 0.0
         self._overload = False
         self._shutdown = False
@@ -369,7 +394,9 @@ class Ax18Servo:
         if dt <= 0.0:
             return
         m = self.model
-        if not self.external_motion:
+        if not self.external_motion and m.law == "ax18a":
+            self._step_ax18a(dt)
+        elif not self.external_motion:
             ext = self.external_torque_nm
             lim = self.torque_limit_nm() if self.torque_active() else 0.0
             saturated = False
@@ -395,6 +422,40 @@ class Ax18Servo:
                 self._overload = True
         self._check_alarm_shutdown()
         self._refresh_present()
+
+    def _step_ax18a(self, dt: float) -> None:
+        """dt [s] of the AX-18A model on this servo's registers (servo frame), in steps of at
+        most 0.5 ms: the law's torque, implicit in its back-EMF, and the external torque move
+        the load; goal at up to the moving speed."""
+        m = self.model
+        ax = with_registers(self._ax, {n: self.get(n) for n in _PLANT_REGISTERS},
+                            t.moving_speed_to_rad_s(self.get("moving_speed")))
+        self._ax = ax
+        goal = t.ticks_to_rad(self.get("goal_position"))
+        powered = self.torque_active() and not self._shutdown
+        n = max(1, math.ceil(dt / _AX_STEP_S - 1e-9))
+        h = dt / n
+        lo, hi = t.servo_range_rad()
+        if not powered:  # a profile starts from where the output is when torque comes on
+            self._ax_goal = self.position_rad
+        for _ in range(n):
+            step = ax.moving_speed * h
+            self._ax_goal += goal - self._ax_goal if math.isinf(step) else min(
+                max(goal - self._ax_goal, -step), step)
+            u, damping, duty = joint_drive(self.position_rad, self.velocity_rad_s,
+                                           self._ax_goal, powered, 0, ax, h)
+            acc = (u + self.external_torque_nm) / (m.load_inertia_kg_m2 + damping)
+            self.motor_torque_nm = u - damping * acc
+            self.velocity_rad_s += h * acc
+            self.position_rad += h * self.velocity_rad_s
+            if not lo <= self.position_rad <= hi:  # the horn's mechanical stop
+                self.position_rad = min(hi, max(lo, self.position_rad))
+                self.velocity_rad_s = 0.0
+            self.duty = duty
+        at_limit = powered and ax.max_duty > 0 and abs(self.duty) >= ax.max_duty * (1 - 1e-9)
+        self._saturated_s = self._saturated_s + dt if at_limit else 0.0
+        if self._saturated_s >= m.overload_delay_s:
+            self._overload = True
 
     def set_present_state(self, position_rad: float, velocity_rad_s: float,
                           torque_nm: float, duty: float | None = None,
