@@ -49,6 +49,30 @@ def test_out_writes_csv_and_the_three_figures(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["touchdown_s"] > 0
 
 
+def test_ax18a_landing_csv_shows_the_joints_inside_the_compliance_band(tmp_path):
+    """`rlg sim --servo-model ax18a --out DIR`: the paper's landing levels, and at rest the
+    CSV's joint positions sit within margin + slope ticks of their references, off by more
+    than the margin (the law holds the load with a position error), their duties below the
+    limit."""
+    import math
+
+    res = _rlg("sim", "--servo-model", "ax18a", "--true-roll", "--duration", "6",
+               "--out", str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["outcome"] == "levelled"
+    with (tmp_path / "landing.csv").open() as fh:
+        rest = list(csv.DictReader(fh))[-300:]
+    p = load_params().servo
+    band = p.cw_compliance_margin + 32  # the factory slope 32 acts as 32 ticks
+    tick = math.radians(300) / 1023
+    for joint in ("left_hip", "left_knee", "right_hip", "right_knee"):
+        errors = [abs(float(r[f"{joint}_position_rad"]) - float(r[f"{joint}_reference_rad"]))
+                  / tick for r in rest]
+        assert p.cw_compliance_margin < max(errors) < band, joint
+        assert max(abs(float(r[f"{joint}_duty"])) for r in rest) < p.max_torque / 1023
+
+
 def test_descent_rate_changes_touchdown_time():
     fast = json.loads(_rlg("sim", "--json", "--duration", "2.0", "--descent-rate", "0.8").stdout)
     assert fast["touchdown_s"] < 1.2  # 0.83 m to fall at 0.8 m/s
