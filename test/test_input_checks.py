@@ -60,7 +60,10 @@ def test_joint_names_must_name_each_joint_once():
 
 def test_values_beyond_what_a_servo_reports_are_refused():
     effort = ax.reportable_effort_bound_nm()
-    assert effort == pytest.approx(ax.load_to_nm(1023))
+    # the most a bridge can publish: the registers' extremes through Feedback.effort_nm
+    # (full duty one way at the voltage register's 25 V, the fastest speed the other way)
+    block = [0, 2, 0xFF, 0x07, 0xFF, 0x03, 250, 30]  # speed 1023 CW, load 1023 CCW, 25.0 V
+    assert effort == pytest.approx(ax.decode_feedback(block).effort_nm)
     assert within([effort, -effort, 0.0], effort, "efforts", "N m", "effort_range") is None
     for bad in (1e30, 1e308, math.inf, math.nan, effort * 1.01):
         r = within([0.0, bad], effort, "efforts", "N m", "effort_range")
