@@ -520,17 +520,21 @@ def main() -> None:
     # rlg at its default step (what `rlg sim` runs) and at MuJoCo's 1 ms.
     same_step = params.with_overrides(
         {"physics_substeps": max(1, round(MUJOCO_DT / params.control_dt))})
-    loops, replays, rlgs, rlgs_1ms = [], [], [], []
+    ax_params = params.with_overrides({"servo.model": "ax18a"})  # issue 14: within 20 %
+    rlg_true_roll(ax_params)  # its kernels
+    loops, replays, rlgs, rlgs_1ms, rlgs_ax = [], [], [], [], []
     for _ in range(args.repeat):
         loops.append(gear.land(duration))
         replays.append(gear.replay(loops[-1]["initial_state"], loops[-1]["controls"]))
         rlgs.append(rlg_true_roll(params))
         rlgs_1ms.append(rlg_true_roll(same_step))
+        rlgs_ax.append(rlg_true_roll(ax_params))
     mj_loop = min(loops, key=lambda r: r["wall_s"])
     mj_engine_wall = min(w for w, _ in replays)
     replay_diff = float(np.max(np.abs(replays[0][1] - loops[0]["final_state"])))
     rlg = min(rlgs, key=lambda r: r["wall_s"])
     rlg_1ms = min(rlgs_1ms, key=lambda r: r["wall_s"])
+    rlg_ax = min(rlgs_ax, key=lambda r: r["wall_s"])
     imu = rlg_imu(params, max(1, args.repeat // 2 + 1))
     imu_parts = min((rlg_imu_breakdown(params) for _ in range(max(1, args.repeat // 2 + 1))),
                     key=lambda r: r["total"])
@@ -556,6 +560,11 @@ def main() -> None:
           f"{rlg['wall_s']:.3f} s -> {rtf_rlg:6.1f}x")
     print(f"  rlg, true roll, {1000 * same_step.physics_dt:g} ms physics step (MuJoCo's step)"
           f"                    : {rlg_1ms['wall_s']:.3f} s -> {rtf_1ms:6.1f}x")
+    slower = rlg_ax["wall_s"] / rlg["wall_s"] - 1.0
+    print(f"  rlg, true roll, {1000 * h:g} ms, the AX-18A servo model (servo.model ax18a)"
+          f"       : {rlg_ax['wall_s']:.3f} s -> {duration / rlg_ax['wall_s']:6.1f}x  "
+          f"({100 * slower:+.0f} % against the PID; issue 14: within +20 %: "
+          f"{verdict(slower <= 0.2)})")
     print("  (rlg's loop includes its controllers, touchdown detector and metrics; MuJoCo's "
           "engine figure has none of them, its loop figure runs them in Python)")
     for name, value in (
