@@ -16,9 +16,19 @@
       l1_m: 0.0935
       l2_m: 0.1045
     base:
-      length_m: 0.1            # D, hip to hip; the CoM is at its centre (Section II-B)
+      length_m: 0.1            # D, hip to hip; the point mass's CoM is at its centre (II-B)
       mass_kg: 3.0             # m, whole system including the external weight and the legs
       inertia_kg_m2: 0.08      # I, Section VI-A
+      # point_mass: the paper's Section II-B, m and I at the base's centre; the legs feel the
+      # base's motion but their own motion does not push back on it. multibody: base and legs
+      # as one system (rlg_sim.multibody), the legs' point masses where eq. 7-8 put them; the
+      # base body keeps the rest: m - 2 (m1 + m2) and I less the legs' point masses about the
+      # base's centre at the descent posture, so the totals are the above there.
+      # CHOICE: point_mass, the paper's model (its figures and the tests). multibody changes
+      # the paper's landing little (roll 0.2 s after touchdown -0.17 deg, tip-over under a
+      # roll gust 0.01-0.02 s sooner) but is what a leg swung in the air does to the base
+      # (README, bench/bench_multibody.py).
+      dynamics: point_mass     # point_mass | multibody
     motor:
       max_torque_nm: 1.76      # Table 1, AX-18A (18 kgf cm); joint torques saturate here
       # CHOICE: 0. The AX-18A's 254:1 gearing reflects its rotor inertia (N^2 J_rotor) onto

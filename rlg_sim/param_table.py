@@ -28,6 +28,8 @@ TERRAIN_KINDS = ("slope", "step", "per_foot", "rough", "deck")
 LEVEL_LAWS = ("pi", "pi_rate_load")
 #: Servo models of the simulated joints (servo.model), see rlg_sim.ax18a.
 SERVO_MODELS = ("pid", "ax18a")
+#: Dynamics of the base and legs (base.dynamics), see rlg_sim.plant and rlg_sim.multibody.
+BASE_DYNAMICS = ("point_mass", "multibody")
 #: Executors a node can spin on (its `executor` parameter, rlg_nodes.ros_util.run_node).
 EXECUTORS = ("events", "single")
 
@@ -204,6 +206,10 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
     _pos(_S, "base.length_m", 0.1, "hip-to-hip distance D, m", 10.0),
     _pos(_S, "base.mass_kg", 3.0, "whole system mass m (legs included), kg", 1e4),
     _pos(_S, "base.inertia_kg_m2", 0.08, "base roll inertia I, kg m^2", 1e4),
+    ParamDef(_S, "base.dynamics", "point_mass", "point_mass = the paper's Section II-B (the "
+             "whole mass and I at the base's centre, the legs' motion does not act on it); "
+             "multibody = base and legs as one system (rlg_sim.multibody)",
+             choices=BASE_DYNAMICS),
     _pos(_S, "motor.max_torque_nm", 1.76, "joint torque limit (AX-18A), N m", 1e4),
     _nonneg(_S, "motor.armature_kg_m2", 0.0, "rotor inertia reflected to the joint, kg m^2",
             10.0),

@@ -38,9 +38,19 @@ class LegParams:
 
 @dataclass(frozen=True)
 class BaseParams:
-    length: float  # D [m], hip to hip
-    mass: float  # m [kg], whole system
-    inertia: float  # I [kg m^2] about the CoM
+    """The base link and the whole gear's mass.
+
+    length: D [m], hip to hip; mass: m [kg], the whole system (legs included); inertia: I
+    [kg m^2], roll inertia of the whole system about the base's centre; dynamics:
+    "point_mass" (the paper's: m and I at the base's centre, the legs' motion does not act
+    on the base) or "multibody" (rlg_sim.multibody: the legs' point masses are part of the
+    system and the base body keeps the rest of m and I at the descent posture).
+    """
+
+    length: float
+    mass: float
+    inertia: float
+    dynamics: str = "point_mass"
 
 
 @dataclass(frozen=True)
@@ -230,7 +240,8 @@ def from_flat(v: Mapping[tuple[str, str], Any]) -> Params:
             g=s("gravity_m_s2"),
             armature=s("motor.armature_kg_m2"),
         ),
-        base=BaseParams(s("base.length_m"), s("base.mass_kg"), s("base.inertia_kg_m2")),
+        base=BaseParams(s("base.length_m"), s("base.mass_kg"), s("base.inertia_kg_m2"),
+                        s("base.dynamics")),
         joint_pid=JointPidParams(
             s("joint_pid.kp_nm_per_rad"),
             s("joint_pid.ki_nm_per_rad_s"),
@@ -330,7 +341,8 @@ def load_params(path: str | Path | None = None) -> Params:
 
 
 def _checked(params: Params) -> Params:
-    """Cross-checks between sections: the descent posture must be reachable."""
+    """Cross-checks between sections: the descent posture must be reachable; the multibody
+    model's base body must keep some of the mass and inertia (rlg_sim.multibody)."""
     reach = abs(complex(params.foot_x, params.foot_y))
     leg = params.leg
     if not leg.reach_min < reach < leg.reach_max:
@@ -339,4 +351,11 @@ def _checked(params: Params) -> Params:
             f"{reach:.4f} m from the hip: expected inside the reach "
             f"({leg.reach_min:.4f}, {leg.reach_max:.4f}) m"
         )
+    if params.base.dynamics == "multibody":
+        from .multibody import mass_split  # (numba: only for the model that needs it)
+
+        try:
+            mass_split(params)
+        except ValueError as e:
+            raise ConfigError(f"/**: {e}") from None
     return params

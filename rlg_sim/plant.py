@@ -22,6 +22,11 @@ Coupling (where the legs' mass is and is not coupled to the base)
   base's angular rate and acceleration terms on the legs (below 0.03 m/s^2 here) are left out.
 - Foot forces act on the legs (through J^T F) and, equal and undiminished, on the base at
   the foot position (the legs transmit them as massless links would).
+- That is base.dynamics point_mass, the paper's model and the default. With multibody the
+  base (x, y, roll) and the four joints are one Lagrange system instead
+  (rlg_sim.multibody): the legs' point masses are where the masses are, the base body
+  keeps the rest of m and I, and the legs' reactions act on the base. The contact, the
+  servos' law, the wind and the integration below are the same.
 
 Numerics
 - Semi-implicit (symplectic) Euler with a fixed step h.
@@ -50,6 +55,7 @@ from .ax18a import AxServos, joint_drive, settings_from_registers
 from .conditions import Conditions
 from .contact import ContactState, contact_point
 from .leg import inverse_kinematics
+from .multibody import coupled_step, mass_split, model_terms
 from .params import Params
 from .terrain import Terrain, ground_point, terrain_from_params
 
@@ -67,7 +73,12 @@ MIRROR = np.array([1.0, -1.0])
 class ModelConstants(NamedTuple):
     """Links [m], masses [kg], gravity [m/s^2], base mass [kg] and inertia [kg m^2], the mass
     matrix constants (M11 = Ma + 2 Mc cos q2, M12 = Md + Mc cos q2, M22 = Me) [kg m^2], servo
-    gains and torque limit [N m], hip positions in the base frame (2,) complex [m]."""
+    gains and torque limit [N m], hip positions in the base frame (2,) complex [m].
+
+    multibody: base.dynamics is multibody (rlg_sim.multibody: base and legs coupled);
+    body_mass [kg] and body_inertia [kg m^2]: the base body's share of mass and inertia
+    there (rlg_sim.multibody.mass_split); the point-mass model's base carries mass and
+    inertia (the totals) and reads neither."""
 
     L1: float
     L2: float
@@ -84,6 +95,9 @@ class ModelConstants(NamedTuple):
     kd: float
     tmax: float
     hip: NDArray
+    multibody: bool = False
+    body_mass: float = 0.0
+    body_inertia: float = 0.0
 
 
 class GroundModel(NamedTuple):
@@ -137,7 +151,10 @@ class PlantState(NamedTuple):
 
     q, qd: joint angles [rad] and rates [rad/s], (B, 2, 2) as (batch, leg, joint).
     pos, vel, acc: base CoM position [m], velocity [m/s], last acceleration [m/s^2],
-    complex (B,). roll [rad], roll_rate [rad/s]: (B,), clockwise positive.
+    complex (B,). roll [rad], roll_rate [rad/s]: (B,), clockwise positive. The base's CoM
+    is the centre of the base link in both models; with base.dynamics multibody it is the
+    base body's, and the gear's CoM is lower by the legs' share (about 1.8 cm at the
+    descent posture, rlg_sim.multibody.centre_of_mass).
     tau: joint torques applied in the last step [N m], (B, 2, 2).
     normal, friction: last foot forces in ground coordinates [N], (B, 2).
     foot: last foot positions (complex, world) [m], (B, 2).
@@ -207,11 +224,16 @@ class Plant:
         m1, m2, L1, L2 = leg.m1, leg.m2, leg.L1, leg.L2
         self._hip = np.array([-base.length / 2, base.length / 2], dtype=complex)
         pid = params.joint_pid
+        multibody = base.dynamics == "multibody"
+        body_mass, body_inertia = base.mass, base.inertia
+        if multibody:
+            body_mass, body_inertia, _ = mass_split(params)
         self.model = ModelConstants(
             L1, L2, m1, m2, leg.g, base.mass, base.inertia,
             Ma=(m1 + m2) * L1 * L1 + m2 * L2 * L2 + leg.armature, Mc=m2 * L1 * L2,
             Md=m2 * L2 * L2, Me=m2 * L2 * L2 + leg.armature,
-            kp=pid.kp, kd=pid.kd, tmax=pid.max_torque, hip=self._hip)
+            kp=pid.kp, kd=pid.kd, tmax=pid.max_torque, hip=self._hip, multibody=multibody,
+            body_mass=body_mass, body_inertia=body_inertia)
         self.state = self.initial_state(batch)
         if servo_calibration is None:
             direction = np.array([1.0, 1.0, -1.0, -1.0])
@@ -383,6 +405,20 @@ def joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg):  # pragma: no cove
     return u1, u2, D, D, mo.tmax
 
 
+@njit(cache=True)
+def wind_load(wind, t, i):  # pragma: no cover - compiled
+    """The wind on entry i at time t [s]: (force [N] along +x at the base's centre, moment
+    [N m] clockwise), the steady part plus a (1 - cos) gust; zero when wind.on is False."""
+    if not wind.on:
+        return 0.0, 0.0
+    since = t - wind.gust_start[i]
+    dur = wind.gust_duration[i]
+    shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * since / dur)) if (
+        0.0 <= since <= dur) else 0.0
+    return (wind.force[i] + wind.gust_force[i] * shape,
+            wind.moment[i] + wind.gust_moment[i] * shape)
+
+
 @njit(cache=True, inline="always")
 def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain, wind,
                  t, ax):  # pragma: no cover - compiled
@@ -391,7 +427,9 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
     state: PlantState; model: ModelConstants; ground: GroundModel; terrain: TerrainArrays;
     wind: WindArrays; t: time [s] at the step's start (the deck and the gust use it); ax:
     rlg_sim.ax18a.AxLoop (its `on` chooses the AX-18A model over the PID, see joint_inputs).
-    Entry by entry, foot by foot, in scalars: the same equations as the module docstring's.
+    Entry by entry, foot by foot, in scalars: the same equations as the module docstring's;
+    with model.multibody, base and legs as one system (rlg_sim.multibody.coupled_step) on
+    the same contact, servos, wind and integration.
     """
     s, tr, c, mo, gr = state, terrain, state.contact, model, ground
     L1, L2, m1, m2, g = mo.L1, mo.L2, mo.m1, mo.m2, mo.g
@@ -429,6 +467,12 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
             s.normal[i, leg] = fn
             s.friction[i, leg] = ff
             s.foot[i, leg] = foot
+            if mo.multibody:  # both feet first, then the coupled system at once (below)
+                if leg == 0:
+                    f0, fl0, kl0, e20 = force, fl, kl, e2
+                else:
+                    f1, fl1, kl1, e21 = force, fl, kl, e2
+                continue
 
             # The leg: foot force and apparent gravity, rotated then mirrored into its hip
             # frame. Generalised forces of foot force and gravity: Q_j = sum_i
@@ -456,17 +500,36 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, state, model, ground, terrain,
             s.q[i, leg, 0] += h * s.qd[i, leg, 0]
             s.q[i, leg, 1] += h * s.qd[i, leg, 1]
 
+        if mo.multibody:
+            u1, u2, D1, D2, tmax = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, 0)
+            u3, u4, D3, D4, _ = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, 1)
+            wf, wm = wind_load(wind, t, i) if wind.on else (0.0, 0.0)
+            k, hip0, hip1 = model_terms(mo)
+            a, (s.tau[i, 0, 0], s.tau[i, 0, 1], s.tau[i, 1, 0], s.tau[i, 1, 1]) = coupled_step(
+                k, hip0, hip1, rot, s.roll_rate[i],
+                (s.qd[i, 0, 0], s.qd[i, 0, 1], s.qd[i, 1, 0], s.qd[i, 1, 1]),
+                f0, fl0, kl0, e20, f1, fl1, kl1, e21, (u1, u2, u3, u4), (D1, D2, D3, D4),
+                tmax, thrust[i], wf, wm)
+            # Semi-implicit Euler, as below; acc is the base's centre's.
+            a_base = complex(a[0], a[1])
+            s.vel[i] += h * a_base
+            s.pos[i] += h * s.vel[i]
+            s.roll_rate[i] += h * a[2]
+            s.roll[i] += h * s.roll_rate[i]
+            s.acc[i] = a_base
+            for leg in range(2):
+                for j in range(2):
+                    s.qd[i, leg, j] += h * a[3 + 2 * leg + j]
+                    s.q[i, leg, j] += h * s.qd[i, leg, j]
+            continue
         # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
         a_base = (total + 1j * (thrust[i] - mo.mass * g)) / mo.mass
         roll_acc = -moment_ccw / mo.inertia
         if wind.on:
             # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
-            since = t - wind.gust_start[i]
-            dur = wind.gust_duration[i]
-            shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * since / dur)) if (
-                0.0 <= since <= dur) else 0.0
-            a_base = a_base + (wind.force[i] + wind.gust_force[i] * shape) / mo.mass
-            roll_acc = roll_acc + (wind.moment[i] + wind.gust_moment[i] * shape) / mo.inertia
+            wf, wm = wind_load(wind, t, i)
+            a_base = a_base + wf / mo.mass
+            roll_acc = roll_acc + wm / mo.inertia
         s.vel[i] += h * a_base
         s.pos[i] += h * s.vel[i]
         s.roll_rate[i] += h * roll_acc
