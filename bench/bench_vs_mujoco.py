@@ -26,10 +26,13 @@ What the MJCF leaves out or does differently from rlg's model (rlg_sim/plant.py)
   sinks less at rest. Friction is one coefficient (mu_static) with a stiff regularised
   stick (elliptic cone, impratio, solreffriction), not stick-slip with an anchor spring and
   a dynamic coefficient: the feet creep a few millimetres instead of slipping.
-- Masses: the legs are bodies of their own (their reaction acts on the base, which rlg leaves
-  out); the base keeps the rest of the 3 kg and the base inertia less the legs' share at the
-  posture, so the totals match the file at the descent posture; the CoM sits about 2 cm
-  below the hips instead of at them. The foot is a 5 mm sphere on a plane lowered by 5 mm.
+- Masses: the legs are bodies of their own (their reaction acts on the base, which rlg's
+  default base.dynamics point_mass leaves out); the base keeps the rest of the 3 kg and the
+  base inertia less the legs' share at the posture, so the totals match the file at the
+  descent posture; the CoM sits about 2 cm below the hips instead of at them. rlg's
+  base.dynamics multibody has these masses (rlg_sim.multibody.mass_split; the two models
+  side by side: bench/bench_multibody.py). The foot is a 5 mm sphere on a plane lowered by
+  5 mm.
 - Servos: the native <pid> actuator (MuJoCo >= 3.12): P and D on the error (the D input is
   rlg's filtered reference rate), implicit in the step (implicitfast), I in its activation
   with anti-windup by clamping the integral at max_torque / ki (rlg stops integrating while a
@@ -39,7 +42,10 @@ What the MJCF leaves out or does differently from rlg's model (rlg_sim/plant.py)
 - Thrust: eq. 14 as an actuator on the base's vertical slide whose affine gain gives
   C (v_ref - v) + m g, times a control that ramps from 1 to 0 over thrust_release_s after the
   first contact (rlg's ThrustController); never negative.
-- Terrain: one slope (terrain.kind slope; rough and deck are not modelled), no wind.
+- Terrain: one slope (terrain.kind slope; rough and deck are not modelled).
+- Wind: the file's steady force and moment and their (1 - cos) gust on the base body
+  (xfrc_applied at the base's centre; the roll hinge's +y is rlg's clockwise moment). The
+  replay through mujoco.rollout has no wind: the speed figures run the paper's calm air.
 """
 
 from __future__ import annotations
@@ -61,6 +67,7 @@ sys.path.insert(0, str(REPO))
 from rlg_sim import load_params  # noqa: E402
 from rlg_sim.landing import run_landing  # noqa: E402
 from rlg_sim.leg import inverse_kinematics  # noqa: E402
+from rlg_sim.multibody import mass_split  # noqa: E402
 
 # Issue 12, item 3.
 TARGET_RATIO = 2.0  # rlg true-roll landing RTF / MuJoCo RTF
@@ -87,20 +94,11 @@ def gear_mjcf(params) -> tuple[str, dict]:
     leg, base, pid, sc = params.leg, params.base, params.joint_pid, params.scenario
     m1, m2, L1, L2, D = leg.m1, leg.m2, leg.L1, leg.L2, base.length
     t1, t2 = (float(a) for a in inverse_kinematics(params.foot_x, params.foot_y, leg))
-    # rlg's base carries the whole mass (legs included) for translation and I for rotation;
-    # here the legs are bodies of their own: the base keeps the rest of the mass, and the
-    # legs' point masses about the CoM at the descent posture are taken out of I.
-    knee = complex(L1 * math.cos(t1), -L1 * math.sin(t1))
-    foot = knee + complex(L2 * math.cos(t1 + t2), -L2 * math.sin(t1 + t2))
-    legs_inertia = 0.0
-    for sign in (-1.0, 1.0):
-        hip = complex(sign * D / 2, 0.0)
-        for mass, p in ((m1, knee), (m2, foot)):
-            legs_inertia += mass * abs(hip + complex(-sign * p.real, p.imag)) ** 2
-    base_mass = base.mass - 2 * (m1 + m2)
-    base_inertia = base.inertia - legs_inertia
-    if base_mass <= 0 or base_inertia <= 0:
-        raise ValueError("legs heavier than the whole gear: cannot split the base mass")
+    # rlg's point-mass base carries the whole mass (legs included) for translation and I for
+    # rotation; here the legs are bodies of their own: the base keeps the rest of the mass,
+    # and the legs' point masses about the base's centre at the descent posture are taken
+    # out of I (rlg's base.dynamics multibody splits them the same).
+    base_mass, base_inertia, legs_inertia = mass_split(params)
     tp = params.terrain
     if tp.kind not in ("slope", "rough", "deck"):
         raise ValueError(f"terrain.kind {tp.kind!r}: this benchmark models one slope")
@@ -237,8 +235,9 @@ class MujocoGear:
         d.ctrl[self.ctrl_thrust] = 1.0
         mj.mj_forward(m, d)
 
-    def land(self, duration: float) -> dict:
-        """One closed-loop landing stepped from Python; returns timing, metrics and controls.
+    def land(self, duration: float, record_roll: bool = False) -> dict:
+        """One closed-loop landing stepped from Python; returns timing, metrics and controls
+        (and with record_roll the base's roll [rad] after each step, "roll" (n,)).
 
         Per 1 ms step, as rlg_sim.landing does per control period: thrust release from the
         first foot contact, PI level controller (eq. 25-27, the file's gains and clamp)
@@ -265,6 +264,7 @@ class MujocoGear:
         cpos, cth, roll_q = self.ctrl_pos, self.ctrl_thrust, self.roll_q
         feet = self.feet
         controls = np.empty((n, d.ctrl.size))
+        rolls = np.empty(n) if record_roll else None
         touchdown = math.inf
         first_leg = None
         integral = 0.0
@@ -272,6 +272,9 @@ class MujocoGear:
         peak_tau = 0.0
         ctrl = d.ctrl
         force = d.actuator_force
+        wind = p.wind
+        windy = any((wind.force, wind.moment, wind.gust_force, wind.gust_moment))
+        base_force = d.xfrc_applied[m.body("base").id]
         step = mj.mj_step
         started = time.perf_counter()
         for k in range(n):
@@ -296,11 +299,19 @@ class MujocoGear:
             if t >= touchdown:
                 ctrl[cth] = min(max(1.0 - (t - touchdown) / ramp, 0.0), 1.0) if ramp > 0 else 0.0
             controls[k] = ctrl
+            if windy:  # rlg's wind (plant.wind_load): force along x, moment clockwise = +y
+                since = t - wind.gust_start
+                shape = (0.5 * (1.0 - math.cos(2.0 * math.pi * since / wind.gust_duration))
+                         if 0.0 <= since <= wind.gust_duration else 0.0)
+                base_force[0] = wind.force + wind.gust_force * shape
+                base_force[4] = wind.moment + wind.gust_moment * shape
             step(m, d)
             if touchdown == math.inf and d.ncon > 0:
                 touchdown = t + dt
                 c = d.contact[0]
                 first_leg = feet.get(c.geom1, feet.get(c.geom2))
+            if rolls is not None:
+                rolls[k] = d.qpos[roll_q]
             r = abs(d.qpos[roll_q])
             if r > max_roll:
                 max_roll = r
@@ -313,7 +324,7 @@ class MujocoGear:
                 "final_roll_deg": math.degrees(d.qpos[roll_q]),
                 "max_abs_roll_deg": math.degrees(max_roll), "peak_joint_torque_nm": peak_tau,
                 "initial_state": initial, "controls": controls,
-                "final_state": self.state()}
+                "final_state": self.state(), "roll": rolls}
 
     def state(self) -> np.ndarray:
         mj = self.mj

@@ -164,6 +164,39 @@ def test_gravity_and_applied_forces_are_their_generalised_forces():
         assert rf - r == pytest.approx(expected, abs=1e-7)
 
 
+def test_mass_matrix_and_bias_are_mujocos_for_the_same_gear():
+    """An engine of its own: bench_vs_mujoco's MJCF of the gear (legs as bodies with these
+    point masses, the same split), no actuators, in the air. Its joint-space inertia and
+    bias forces at random states are the model's (to the MJCF's 1e-7 kg m^2 rotational
+    inertia of each point mass)."""
+    mujoco = pytest.importorskip("mujoco")  # bench/requirements.txt
+    import importlib.util
+    import re
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "bench" / "bench_vs_mujoco.py"
+    spec = importlib.util.spec_from_file_location("bench_vs_mujoco", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    xml, _ = bench.gear_mjcf(MB)
+    m = mujoco.MjModel.from_xml_string(re.sub(r"<actuator>.*</actuator>", "", xml,
+                                              flags=re.S))
+    d = mujoco.MjData(m)
+    model = _model()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        Q, Qd = _random_state(rng)
+        Q[1] += 5.0  # in the air
+        d.qpos[:], d.qvel[:] = Q, Qd
+        mujoco.mj_forward(m, d)
+        assert d.ncon == 0
+        full = np.zeros((7, 7))
+        mujoco.mj_fullM(m, d, full)
+        M, r = _terms(model, Q, Qd)
+        np.testing.assert_allclose(M, full, rtol=0, atol=5e-7)
+        np.testing.assert_allclose(-r, d.qfrc_bias, rtol=1e-9, atol=1e-9)
+
+
 # -- the servos' torque limit over four joints --------------------------------------------
 def _structured(M):
     leg = [(M[0, j], M[1, j], M[2, j], M[0, j + 1], M[1, j + 1], M[2, j + 1], M[j, j],
