@@ -169,10 +169,11 @@ def test_mass_matrix_and_bias_are_mujocos_for_the_same_gear():
     point masses, the same split), no actuators, in the air. Its joint-space inertia and
     bias forces at random states are the model's (to the MJCF's 1e-7 kg m^2 rotational
     inertia of each point mass)."""
-    mujoco = pytest.importorskip("mujoco")  # bench/requirements.txt
     import importlib.util
     import re
     from pathlib import Path
+
+    import mujoco  # requirements.txt: the independent engine this check needs
 
     path = Path(__file__).resolve().parent.parent / "bench" / "bench_vs_mujoco.py"
     spec = importlib.util.spec_from_file_location("bench_vs_mujoco", path)
