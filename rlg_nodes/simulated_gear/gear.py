@@ -178,10 +178,16 @@ class SimulatedGear:
         registers servo_bridge wrote (compliance, torque limit, torque enable, speed) drive
         the model's law."""
         s, servos = self.plant.state, self.plant.servos
-        duties = overloads = None
+        overloads = None
         if servos.on:
             duties = [float(d) for d in servos.duty.reshape(4)]
             overloads = list(servos.at_limit_s.reshape(4) >= servos.settings.overload_s)
+        else:
+            # The PID's torque, as the duty whose registers servo_bridge reads back as that
+            # torque (its effort adds the back-EMF of the speed to the load register's duty).
+            ax = servos.settings
+            duties = [(float(tq) + ax.emf_nm_s * float(w)) / d / ax.stall_nm for tq, w, d in
+                      zip(s.tau.reshape(4), s.qd.reshape(4), ax.direction, strict=True)]
         commands = self.servo_link.sync(list(s.q.reshape(4)),
                                         [float(v) for v in s.qd.reshape(4)],
                                         [float(v) for v in s.tau.reshape(4)], duties, overloads)
