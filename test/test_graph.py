@@ -221,9 +221,13 @@ def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
             return clock_now[0] >= until_s or cond()
 
         assert run_clock(killed + 3.0)
+        # The controller's timers ran (its 1 s diagnostics came) and it said why it is
+        # quiet. Under load a diagnostics message can trail the clock the test publishes
+        # (once its 3 s came and went in a CI run): wait for one on more clock, bounded.
+        assert run_clock(killed + 8.0, cond=lambda: any(
+            t > killed + 0.5 for t, _ in seen["lc_diag"])), "no diagnostics after the kill"
         late = [t for t in seen["cmd"] if t > killed + 0.5]
         assert not late, f"{len(late)} commands built on an IMU that stopped at {killed:.3f} s"
-        # The controller's timers ran (its 1 s diagnostics came) and it said why it is quiet.
         stale = [m for t, m in seen["lc_diag"] if t > killed + 0.5]
         assert stale and all("stale" in m for m in stale), stale
         assert procs["level_controller"].poll() is None
