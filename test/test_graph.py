@@ -146,36 +146,41 @@ def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
-    """Kill the controller: the plant runs on and the servos hold. Kill the plant: the
-    controller, still on a running clock (the test's), stops commanding on its stale IMU.
+def _fault_watch(domain):
+    """A client that records joint_commands (at the test's sim time), joint_states, the
+    latched touchdown and the level controller's diagnostics; and that sim time."""
+    client = Client(domain, "fault_watch")
+    seen = {"cmd": [], "js": [], "touchdown": [], "lc_diag": []}
+    node = client.node
+    clock_now = [0.0]  # sim time on the test's side: the newest stamp or clock it has seen
+    node.create_subscription(JointState, "joint_commands",
+                             lambda m: seen["cmd"].append(clock_now[0]), 10)
+
+    def on_js(m):
+        clock_now[0] = max(clock_now[0], _stamp(m))
+        seen["js"].append((_stamp(m), list(m.position)))
+
+    node.create_subscription(JointState, "joint_states", on_js, 10)
+    node.create_subscription(Bool, "touchdown", lambda m: seen["touchdown"].append(m.data),
+                             LATCHED_QOS)
+    node.create_subscription(DiagnosticArray, "diagnostics", lambda m: seen["lc_diag"].extend(
+        (clock_now[0], st.message) for st in m.status if st.name == "level_controller"), 50)
+    return client, seen, clock_now
+
+
+def test_killing_the_controller_mid_landing_leaves_the_gear_holding(domain, tmp_path):
+    """Kill the controller: the plant runs on and the servos hold.
 
     Every wait is on sim time (message stamps) with a generous wall deadline, so a loaded
     machine that stalls a process only makes it slower, not different.
     """
     procs = start_nodes("sim", CONFIG, tmp_path, env=domain,
                         extra={"sim_plant": ["-p", "sim_plant:real_time_factor:=0.5"]})
-    client = Client(domain, "fault_watch")
+    client, seen, _ = _fault_watch(domain)
     try:
-        seen = {"cmd": [], "js": [], "touchdown": [], "lc_diag": []}
-        node = client.node
-        clock_now = [0.0]  # sim time on the test's side: the newest stamp or clock it has seen
-        node.create_subscription(JointState, "joint_commands",
-                                 lambda m: seen["cmd"].append(clock_now[0]), 10)
-
-        def on_js(m):
-            clock_now[0] = max(clock_now[0], _stamp(m))
-            seen["js"].append((_stamp(m), list(m.position)))
-
-        node.create_subscription(JointState, "joint_states", on_js, 10)
-        node.create_subscription(Bool, "touchdown", lambda m: seen["touchdown"].append(m.data),
-                                 LATCHED_QOS)
-        node.create_subscription(DiagnosticArray, "diagnostics", lambda m: seen["lc_diag"].extend(
-            (clock_now[0], st.message) for st in m.status if st.name == "level_controller"), 50)
         # Landed and levelling (autostart: the plant runs from the start; the nodes catch up).
         assert client.spin_until(lambda: seen["touchdown"][-1:] == [True], 60)
         assert client.spin_until(lambda: seen["js"][-1][0] > 2.5, 60)
-        # 1. Kill the level controller: the servos hold their position, the plant runs on.
         procs["level_controller"].send_signal(signal.SIGKILL)
         procs["level_controller"].wait()
         killed = seen["js"][-1][0]
@@ -186,16 +191,30 @@ def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
         assert len(held) > 20 and np.ptp(held, axis=0).max() < 0.02
         assert procs["sim_plant"].poll() is None and procs["touchdown_detector"].poll() is None
         assert seen["touchdown"][-1] is True  # the detector keeps its state
-        # 2. Restart a controller, then kill the plant: the controller stops commanding.
-        d0 = len(seen["lc_diag"])
-        procs.update(start_nodes("sim", CONFIG, tmp_path / "restart", env=domain,
-                                 only=("level_controller",)))
-        n_cmd = len(seen["cmd"])
-        assert client.spin_until(lambda: len(seen["cmd"]) > n_cmd + 20, 60)
-        # ... and engaged by the latched touchdown: a controller that never heard it would
-        # hold the descent posture on its timer, IMU or not (flaky-hunt caught one late).
-        assert client.spin_until(lambda: any(m == "levelling" for _, m in seen["lc_diag"][d0:]),
-                                 60)
+    finally:
+        client.close()
+        codes = stop_nodes(procs)
+    assert codes["touchdown_detector"] == 0 and codes["sim_plant"] == 0
+
+
+def test_killing_the_plant_mid_landing_quiets_the_controller(domain, tmp_path):
+    """Kill the plant: the controller, still on a running clock (the test's), stops
+    commanding on its stale IMU, says why, and fresh samples bring the commands back.
+
+    (This once restarted a killed controller in the same graph first; on this machine's
+    loopback DDS, under a full suite's load, a participant started in place of a SIGKILLed
+    one was at times not discovered for a minute, or got every topic but /clock. The
+    restart is not what the test is about: it now runs on a graph of its own.)
+    """
+    procs = start_nodes("sim", CONFIG, tmp_path, env=domain,
+                        extra={"sim_plant": ["-p", "sim_plant:real_time_factor:=0.5"]})
+    client, seen, clock_now = _fault_watch(domain)
+    node = client.node
+    try:
+        assert client.spin_until(lambda: seen["touchdown"][-1:] == [True], 60)
+        # engaged by the touchdown: a controller that never heard it would hold the descent
+        # posture on its timer, IMU or not
+        assert client.spin_until(lambda: any(m == "levelling" for _, m in seen["lc_diag"]), 60)
         # The test will take over /clock from where the plant stops, so the controller's
         # sim-time timers keep running: only its stale-IMU guard can keep it quiet then.
         clock = node.create_publisher(Clock, "/clock", 10)
@@ -222,8 +241,8 @@ def test_killing_nodes_mid_landing_leaves_the_rest_safe(domain, tmp_path):
 
         assert run_clock(killed + 3.0)
         # The controller's timers ran (its 1 s diagnostics came) and it said why it is
-        # quiet. Under load a diagnostics message can trail the clock the test publishes
-        # (once its 3 s came and went in a CI run): wait for one on more clock, bounded.
+        # quiet. Under load a diagnostics message can trail the clock the test publishes:
+        # wait for one on more clock, bounded.
         assert run_clock(killed + 8.0, cond=lambda: any(
             t > killed + 0.5 for t, _ in seen["lc_diag"])), "no diagnostics after the kill"
         late = [t for t in seen["cmd"] if t > killed + 0.5]
