@@ -8,6 +8,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from rlg_nodes.bags import bag_info, read_landing
+from rlg_sim.config import default_config_path, read_sections
 
 CONTRACT = {
     "imu/data_raw": "sensor_msgs/msg/Imu", "imu/data": "sensor_msgs/msg/Imu",
@@ -87,9 +88,16 @@ def test_independent_reader_sees_the_contract_topics(recorded):
     for topic, msgtype in CONTRACT.items():
         assert types.get(topic) == msgtype, topic
     roll_topic = next(t for t in counts if t.endswith("sim/roll"))
-    # The recorder saw (at least) what the monitor saw; sim time stamps, increasing.
-    assert counts[roll_topic] >= 0.98 * summary["samples"]["roll"]
+    # Sim time stamps, increasing, to the landing's end; recorded from before touchdown.
     assert stamps == sorted(stamps) and stamps[-1] / 1e9 == pytest.approx(3.0, abs=0.2)
+    assert stamps[0] / 1e9 < 1.6
+    # Nothing lost while recording: every sample of sim/roll (sim_plant's truth_rate_hz)
+    # between the first and the last one recorded. (Not against the monitor's count: under
+    # a flaky-hunt's load the recorder once subscribed 0.17 s of sim time after it.)
+    rate = read_sections(default_config_path())["sim_plant"]["truth_rate_hz"]
+    expected = round((stamps[-1] - stamps[0]) / 1e9 * rate) + 1
+    assert counts[roll_topic] >= 0.98 * expected
+    assert counts[roll_topic] >= 0.9 * summary["samples"]["roll"]
     assert bag_info(bag).message_count == sum(counts.values())
 
 
