@@ -41,13 +41,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .conditions import Conditions
+from .batch_inputs import batch_inputs
 from .config import ConfigError
 from .param_table import MODEL
 from .params import Params
 from .stepper import LandingStepper
-from .sweep import SLOPED_KINDS, mu_dynamic
-from .terrain import terrain_from_params
 
 #: The signals the cost compares, with their units: the IMU's roll, the four joint
 #: positions and the four reported efforts (joint_states), in rlg_sim.plant.JOINT_NAMES order.
@@ -279,40 +277,13 @@ def simulate_batch(params: Params, values: Mapping[str, NDArray], *, until_s: fl
     true roll, sampled every `sample_periods` control periods, until every entry is
     `until_s` s past its detected touchdown (or the scenario's duration ends)."""
     b = len(next(iter(values.values())))
-    cond = Conditions.from_params(params, b)
-    slope = None
-    g = params.ground
-    for key, v in values.items():
-        v = np.asarray(v, dtype=float)
-        if key == "ground.stiffness_n_m":
-            cond.ground_k[:] = v
-        elif key == "ground.damping_n_s_m":
-            cond.ground_b[:] = v
-        elif key == "ground.mu_static":
-            cond.mu_s[:] = v
-            if "ground.mu_dynamic" not in values:  # the file's ratio, as `rlg sweep`
-                cond.mu_d[:] = [mu_dynamic(g.mu_s, g.mu_d, m) for m in v.tolist()]
-        elif key == "ground.mu_dynamic":
-            cond.mu_d[:] = v
-        elif key == "terrain.slope_rad":
-            slope = v
-        elif key == "scenario.descent_rate_m_s":
-            cond.descent_rate[:] = v
-        elif key == "level_controller.kp_m_per_rad":
-            cond.level_kp[:] = v
-        elif key == "level_controller.ki_m_per_rad_s":
-            cond.level_ki[:] = v
-        elif key == "wind.force_n":
-            cond.wind_force[:] = v
-        elif key == "wind.moment_nm":
-            cond.wind_moment[:] = v
-        else:  # parse_keys admits only FITTABLE
-            raise FitError(f"{key!r}: cannot be fitted; fittable keys: {fittable_list()}")
-    np.minimum(cond.mu_d, cond.mu_s, out=cond.mu_d)  # a fitted pair stays physical
-    if slope is not None and params.terrain.kind not in SLOPED_KINDS:
-        raise FitError(f"terrain.slope_rad: terrain.kind {params.terrain.kind!r} has no "
-                       f"slope (expected one of {', '.join(SLOPED_KINDS)})")
-    terrain = terrain_from_params(params.terrain, b, slope=slope)
+    bad = [k for k in values if k not in FITTABLE]
+    if bad:  # parse_keys admits only FITTABLE
+        raise FitError(f"{bad[0]!r}: cannot be fitted; fittable keys: {fittable_list()}")
+    try:
+        terrain, cond = batch_inputs(params, values)
+    except ValueError as exc:
+        raise FitError(str(exc)) from None
     stepper = LandingStepper(params, batch=b, terrain=terrain, conditions=cond)
     s, dt = stepper.plant.state, params.control_dt
     n_max = int(round(params.scenario.duration / dt))

@@ -13,20 +13,18 @@ import math
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .batch_inputs import SLOPED_KINDS, batch_inputs, mu_dynamic, slope_values_deg
 from .conditions import Conditions
 from .config import LEVEL_LAWS, TERRAIN_KINDS
 from .landing import OUTCOMES, LandingRun, run_landing
 from .params import Params
-from .terrain import Terrain, terrain_from_params
-
-#: Terrain kinds on which the slope axis applies (the others have their own geometry).
-SLOPED_KINDS = ("slope", "rough", "deck")
+from .terrain import Terrain
 
 
 @dataclass(frozen=True)
@@ -127,37 +125,15 @@ def overrides_for(params: Params, cond: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def mu_dynamic(mu_s_file: float, mu_d_file: float, mu_s: float) -> float:
-    """Dynamic coefficient for a static one, at the file's ratio (the file's own pair kept)."""
-    return mu_d_file if mu_s == mu_s_file else mu_s * (mu_d_file / mu_s_file)
-
-
 def build_batch(params: Params, grid: list[dict[str, Any]]) -> tuple[Terrain, Conditions]:
-    """Per-entry terrain and conditions of the landings in `grid` (vectorised per kind)."""
-    n = len(grid)
-    cond = Conditions.from_params(params, n)
-    g = params.ground
-    cond.descent_rate[:] = [c["descent_rate_m_s"] for c in grid]
-    mus = [c["mu_static"] for c in grid]
-    cond.mu_s[:] = mus
-    cond.mu_d[:] = [mu_dynamic(g.mu_s, g.mu_d, m) for m in mus]
-    laws = np.array([c["controller"] for c in grid])
-    for law in LEVEL_LAWS:
-        cond.set_law(laws == law, law, params)
-    kinds = np.array([c["terrain"] for c in grid])
-    parts, order = [], []
-    for kind in dict.fromkeys(kinds.tolist()):
-        idx = np.flatnonzero(kinds == kind)
-        tp = replace(params.terrain, kind=kind)
-        slope = None
-        if kind in SLOPED_KINDS:
-            slope = np.array([math.radians(grid[i]["slope_deg"]) for i in idx])
-        parts.append(terrain_from_params(tp, len(idx), slope=slope))
-        order.append(idx)
-    terrain = Terrain.concat(parts)
-    inverse = np.empty(n, dtype=int)
-    inverse[np.concatenate(order)] = np.arange(n)
-    return terrain.take(inverse), cond
+    """Per-entry terrain and conditions of the landings in `grid` (rlg_sim.batch_inputs)."""
+    return batch_inputs(params, {
+        "scenario.descent_rate_m_s": [c["descent_rate_m_s"] for c in grid],
+        "ground.mu_static": [c["mu_static"] for c in grid],
+        "level_controller.law": [c["controller"] for c in grid],
+        "terrain.kind": [c["terrain"] for c in grid],
+        "terrain.slope_rad": slope_values_deg([c["slope_deg"] for c in grid]),
+    })
 
 
 def _entry_summary(run: LandingRun, i: int) -> dict[str, Any]:
