@@ -46,6 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="peak lateral force of a (1 - cos) gust [N] (wind.gust_* timing)")
     p.add_argument("--gust-moment", type=float, metavar="NM", default=None,
                    help="peak roll moment of the gust [N m]")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", type=_key_value,
+                   help="set any parameter-file key of the model (dotted, as in the file, e.g. "
+                   "ground.mu_static=0.4); repeatable; applied after the options above "
+                   "(`rlg campaign` prints its worst landings as such commands)")
     p.add_argument("--out", type=Path, metavar="DIR", default=None,
                    help="write landing.csv, the Figure 5-7 PNGs, summary.json and params.yaml "
                    "(the run's parameters) into DIR")
@@ -60,6 +64,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true",
                    help="print exactly one JSON object (the summary) on stdout")
     p.set_defaults(func=run)
+
+
+def _key_value(text: str) -> tuple[str, object]:
+    """`KEY=VALUE` -> (key, value), the value read as YAML reads it (0.4, true, slope)."""
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"--set {text!r}: expected KEY=VALUE, e.g. "
+                                         "ground.mu_static=0.4")
+    try:
+        return key.strip(), yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise argparse.ArgumentTypeError(f"--set {text!r}: the value is not readable") from None
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -81,6 +99,7 @@ def _overrides(args: argparse.Namespace) -> dict:
                      ("gust_force", "wind.gust_force_n"), ("gust_moment", "wind.gust_moment_nm")):
         if getattr(args, arg) is not None:
             out[key] = getattr(args, arg)
+    out.update(dict(args.set))
     return out
 
 
