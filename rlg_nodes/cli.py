@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "sim",
     "emulate_servos",
     "sweep",
+    "campaign",
     "launch",
     "bag",
     "plot",
