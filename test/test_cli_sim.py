@@ -84,6 +84,19 @@ def test_bad_value_exits_2_naming_the_key():
     assert "terrain.slope_rad" in res.stderr and "expected" in res.stderr
 
 
+def test_set_changes_any_model_key_and_refuses_an_unknown_one():
+    base = json.loads(_rlg("sim", "--json", "--true-roll", "--duration", "2.0").stdout)
+    heavy = _rlg("sim", "--json", "--true-roll", "--duration", "2.0",
+                 "--set", "scenario.start_height_m=0.8")
+    assert heavy.returncode == 0, heavy.stderr
+    moved = json.loads(heavy.stdout)
+    assert moved["touchdown_s"] < base["touchdown_s"] - 0.2  # 0.2 m less to fall at 0.5 m/s
+    bad = _rlg("sim", "--set", "ground.mu_statik=0.4")
+    assert bad.returncode == 2 and "ground.mu_statik" in bad.stderr
+    worse = _rlg("sim", "--set", "ground.mu_static")
+    assert worse.returncode == 2 and "KEY=VALUE" in worse.stderr
+
+
 def test_every_subcommand_has_help(capsys):
     parser = build_parser()
     for name in COMMAND_MODULES:
