@@ -52,15 +52,13 @@ from rlg_nodes.drivers.mpu6050 import (
     WhoAmIError,
 )
 from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.managed_node import FAILURE, SUCCESS, ManagedNode, transition_callback
+from rlg_nodes.managed_node import SUCCESS, ManagedNode, transition_callback
 from rlg_nodes.node_params import node_params
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.sim_imu import (
     CALIBRATED_BIAS_STD_RAD_S,
 )
-from rlg_sim.tilt_filter import (
-    TiltEstimator,
-)
+from rlg_sim.tilt_filter import TiltEstimator, specific_force_at_rest
 
 #: The node's name (its logger's too, also for a start-up failure before it exists).
 NODE_NAME = "imu_node"
@@ -116,10 +114,7 @@ class ImuNode(ManagedNode):
         """Open the bus and check the chip; then read (and calibrate) without publishing."""
         why = self.open()
         if why:
-            self.transition_error = why
-            self.get_logger().error(f"configure failed: {why}")
-            self.close()
-            return FAILURE
+            return self.failed("configure", why, self.close)
         self.pub_raw = self.create_lifecycle_publisher(Imu, "imu/data_raw",
                                                        qos_profile_sensor_data)
         self.pub_data = self.create_lifecycle_publisher(Imu, "imu/data", qos_profile_sensor_data)
@@ -139,10 +134,8 @@ class ImuNode(ManagedNode):
         try:
             self.driver.initialize()
         except Mpu6050Error as exc:
-            self.transition_error = (f"{exc} (did the sensor lose power or its cable since "
-                                     "configure?); not publishing")
-            self.get_logger().error(f"activate failed: {self.transition_error}")
-            return FAILURE
+            return self.failed("activate", f"{exc} (did the sensor lose power or its cable "
+                               "since configure?); not publishing")
         self._window_start, self._window_count = time.monotonic(), 0
         return super().on_activate(state)
 
@@ -270,9 +263,8 @@ class ImuNode(ManagedNode):
             r_rate_hz=p["filter_r_rate_hz"] or None)
 
     def _set_emulated_motion(self) -> None:
-        r, pt = self.p["emulated_roll_rad"], self.p["emulated_pitch_rad"]
-        g = regs.STANDARD_GRAVITY_M_S2
-        f_body = (-g * math.sin(pt), g * math.sin(r) * math.cos(pt), g * math.cos(r) * math.cos(pt))
+        f_body = specific_force_at_rest(self.p["emulated_roll_rad"], self.p["emulated_pitch_rad"],
+                                        regs.STANDARD_GRAVITY_M_S2)
         self.bus.set_motion(self.mounting.to_sensor(f_body), (0.0, 0.0, 0.0))
 
     # -- the sample timer ---------------------------------------------------------------

@@ -96,6 +96,16 @@ class ManagedNode(LifecycleNode):
         if service is not None:
             service.callback = self._guarded_change_state(service.callback)
 
+    def failed(self, transition: str, why: str,
+               undo: Callable[[], Any] | None = None) -> TransitionCallbackReturn:
+        """End a transition as failed: keep and log the reason (with its fix), run `undo`
+        (close what the transition had opened, torque off...), return FAILURE."""
+        self.transition_error = why
+        self.get_logger().error(f"{transition} failed: {why}")
+        if undo is not None:
+            undo()
+        return FAILURE
+
     # -- state ---------------------------------------------------------------------------------
 
     @property

@@ -58,7 +58,6 @@ from std_srvs.srv import SetBool, Trigger
 
 from rlg_nodes.drivers import ax18_table as t
 from rlg_nodes.drivers.dynamixel_bus import (
-    COMPLIANCE_REGISTERS,
     BusConfig,
     BusError,
     DynamixelBus,
@@ -67,7 +66,7 @@ from rlg_nodes.drivers.dynamixel_bus import (
 )
 from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
 from rlg_nodes.input_checks import StampGate, stamp_seconds
-from rlg_nodes.managed_node import FAILURE, SUCCESS, ManagedNode, transition_callback
+from rlg_nodes.managed_node import SUCCESS, ManagedNode, transition_callback
 from rlg_nodes.node_params import node_params
 from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 
@@ -90,15 +89,7 @@ class ServoBridge(ManagedNode):
         self.p = p
         try:
             self.joints = t.JointMap.from_parameters(JOINT_NAMES, p)
-            self.bus_config = BusConfig(
-                port=p["port"], servo_ids=tuple(p["servo_ids"]), baud_rate=p["baud_rate"],
-                return_delay_us=p["return_delay_us"],
-                torque_limit_fraction=p["torque_limit_fraction"], retries=p["retries"],
-                fault_after_s=p["comm_fault_timeout_s"],
-                latency_timer_ms=p["latency_timer_ms"],
-                stall_torque_nm=p["servo.stall_torque_nm"],
-                no_load_speed_rad_s=p["servo.no_load_speed_rad_s"],
-                compliance={name: p[f"servo.{name}"] for name in COMPLIANCE_REGISTERS})
+            self.bus_config = BusConfig.from_parameters(p)
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
         self.sup = Supervisor(self.joints, SafetyConfig(
@@ -131,10 +122,7 @@ class ServoBridge(ManagedNode):
         """Open the port, check and set up the servos; on failure the port is left closed."""
         why = self._bring_up()
         if why:
-            self.transition_error = why
-            self.get_logger().error(f"configure failed: {why}")
-            self._close_bus()
-            return FAILURE
+            return self.failed("configure", why, self._close_bus)
         self.pub_js = self.create_lifecycle_publisher(JointState, "joint_states", 10)
         self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, "diagnostics", 10)
         self.srv_torque = self.create_service(SetBool, "enable_torque", self._on_enable_torque)
@@ -175,13 +163,13 @@ class ServoBridge(ManagedNode):
         return super().on_activate(state)
 
     def _activate_failed(self, why: str) -> TransitionCallbackReturn:
-        self.transition_error = why
-        self.get_logger().error(f"activate failed: {why}")
+        return self.failed("activate", why, self._torque_off_after_failure)
+
+    def _torque_off_after_failure(self) -> None:
         if self.bus is not None and self.bus.is_open:
             self.bus.torque_off_all(attempts=1)
         self.sup.set_torque(False, self._now())
         self._torque_on_bus = False
-        return FAILURE
 
     @transition_callback("deactivate")
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:

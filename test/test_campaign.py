@@ -335,3 +335,30 @@ def test_the_campaign_core_has_no_ros():
     code = ("import sys, rlg_sim.campaign, rlg_sim.campaign_stats, rlg_sim.campaign_figures; "
             "sys.exit(1 if 'rclpy' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_the_command_runs_on_a_scheduler_given_by_address(tmp_path, capsys):
+    import distributed
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(SPEC, sort_keys=False))
+    args = ["campaign", str(spec), "--samples", "40", "--chunk-size", "20", "--duration",
+            str(DURATION), "--json"]
+    assert main([*args, "--workers", "1"]) == 0
+    local = json.loads(capsys.readouterr().out)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host="127.0.0.1") as cluster:
+        assert main([*args, "--scheduler", cluster.scheduler_address]) == 0
+    remote = json.loads(capsys.readouterr().out)
+    assert remote["ran_on"] == f"dask {cluster.scheduler_address}"
+    assert remote["probabilities"] == local["probabilities"]
+    assert remote["worst_cases"] == local["worst_cases"]
+
+
+def test_a_scheduler_that_does_not_answer_is_named(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(SPEC, sort_keys=False))
+    assert main(["campaign", str(spec), "--samples", "4", "--scheduler",
+                 "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "tcp://127.0.0.1:9" in err and "cannot connect" in err

@@ -7,14 +7,9 @@ spins both. Each step is checked on the emulated chip and on what reaches imu/da
 
 from __future__ import annotations
 
-import time
-
 import pytest
-import rclpy
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from lifecycle_rig import LifecycleRig
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
@@ -25,62 +20,24 @@ from rlg_nodes.imu_node import ImuNode
 
 pytestmark = pytest.mark.ros
 
-WAIT_S = 60.0
 ADDRESS = 0x68
 
 
-class Rig:
+class Rig(LifecycleRig):
+    """imu_node on the emulated chip, unconfigured, and a client reading imu/data."""
+
     def __init__(self, ros_env: dict) -> None:
-        self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
-        self.imu = ImuNode(context=self.ctx, parameter_overrides=[
+        super().__init__(ros_env, lambda ctx: ImuNode(context=ctx, parameter_overrides=[
             Parameter("device", value="emulated"), Parameter("autostart", value=False),
             Parameter("calibration_samples", value=20), Parameter("dlpf_cfg", value=3),
-            Parameter("gyro_range_dps", value=1000)])
-        self.imu.start_up()  # autostart false: stays unconfigured
-        self.client = Node("imu_lifecycle_test_client", context=self.ctx)
+            Parameter("gyro_range_dps", value=1000)]), "imu_lifecycle_test_client")
+        self.imu = self.node
         self.data: list[Imu] = []
         self.client.create_subscription(Imu, "imu/data", self.data.append,
                                         qos_profile_sensor_data)
-        self.change = self.client.create_client(ChangeState, "imu_node/change_state")
-        self.get = self.client.create_client(GetState, "imu_node/get_state")
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.imu)
-        self.executor.add_node(self.client)
-
-    def spin_until(self, cond, timeout_s: float = WAIT_S) -> bool:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return bool(cond())
-
-    def call(self, client, request):
-        assert self.spin_until(client.service_is_ready), f"{client.srv_name} not available"
-        future = client.call_async(request)
-        assert self.spin_until(future.done), f"{client.srv_name}: no answer"
-        return future.result()
-
-    def ask(self, transition_id: int) -> bool:
-        return self.call(self.change, ChangeState.Request(
-            transition=Transition(id=transition_id))).success
-
-    def state(self) -> str:
-        return self.call(self.get, GetState.Request()).current_state.label
-
-    def now_ns(self) -> int:
-        return self.imu.get_clock().now().nanoseconds
 
     def stamps_between(self, lo_ns: int, hi_ns: int) -> list[int]:
-        return [ns for ns in (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                              for m in self.data) if lo_ns < ns < hi_ns]
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.client.destroy_node()
-        self.imu.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        return LifecycleRig.stamps_between(self.data, lo_ns, hi_ns)
 
 
 @pytest.fixture

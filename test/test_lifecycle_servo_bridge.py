@@ -9,15 +9,11 @@ executor spins both. Each step is checked on the servos' registers.
 from __future__ import annotations
 
 import functools
-import time
 
 import pytest
-import rclpy
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
-from rclpy.executors import SingleThreadedExecutor
+from lifecycle_rig import LifecycleRig
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
@@ -30,12 +26,11 @@ from rlg_nodes.emulators.ax18 import ServoBusEmulator
 pytestmark = pytest.mark.ros
 
 IDS = (1, 2, 3, 4)
-WAIT_S = 60.0
 #: A knee the test has moved by hand before activation: torque must come on holding it here.
 KNEE_RAD = 0.5
 
 
-class Rig:
+class Rig(LifecycleRig):
     """The bridge, a client node on its context, and the servos, with the test's helpers."""
 
     def __init__(self, ros_env: dict, emu: ServoBusEmulator, monkeypatch, **params) -> None:
@@ -49,65 +44,22 @@ class Rig:
 
         monkeypatch.setattr(servo_bridge, "DynamixelBus",
                             functools.partial(DynamixelBus, port_factory=factory))
-        self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
         overrides = [Parameter("port", value=emu.port), Parameter("autostart", value=False),
                      Parameter("latency_timer_ms", value=50),
                      Parameter("command_timeout_s", value=30.0)]
         overrides += [Parameter(k, value=v) for k, v in params.items()]
-        self.bridge = servo_bridge.ServoBridge(context=self.ctx, parameter_overrides=overrides)
-        self.bridge.start_up()  # autostart false: stays unconfigured
-        self.client = Node("lifecycle_test_client", context=self.ctx)
+        super().__init__(ros_env, lambda ctx: servo_bridge.ServoBridge(
+            context=ctx, parameter_overrides=overrides), "lifecycle_test_client")
+        self.bridge = self.node
         self.states: list[JointState] = []
         self.client.create_subscription(JointState, "joint_states", self.states.append, 100)
-        self.change = self.client.create_client(ChangeState, "servo_bridge/change_state")
-        self.get = self.client.create_client(GetState, "servo_bridge/get_state")
         self.torque = self.client.create_client(SetBool, "enable_torque")
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.bridge)
-        self.executor.add_node(self.client)
-
-    def spin_until(self, cond, timeout_s: float = WAIT_S) -> bool:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return bool(cond())
-
-    def call(self, client, request):
-        assert self.spin_until(client.service_is_ready), f"{client.srv_name} not available"
-        future = client.call_async(request)
-        assert self.spin_until(future.done), f"{client.srv_name}: no answer"
-        return future.result()
-
-    def ask(self, transition_id: int) -> bool:
-        """A ChangeState request by id, as `ros2 lifecycle set` sends it; its success."""
-        return self.call(self.change, ChangeState.Request(
-            transition=Transition(id=transition_id))).success
-
-    def state(self) -> str:
-        return self.call(self.get, GetState.Request()).current_state.label
 
     def torque_on(self) -> list[bool]:
         return [self.emu.command(i).torque_enabled for i in IDS]
 
     def stamps_between(self, lo_ns: int, hi_ns: int) -> list[int]:
-        out = []
-        for m in self.states:
-            ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-            if lo_ns < ns < hi_ns:
-                out.append(ns)
-        return out
-
-    def now_ns(self) -> int:
-        return self.bridge.get_clock().now().nanoseconds
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.client.destroy_node()
-        self.bridge.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        return LifecycleRig.stamps_between(self.states, lo_ns, hi_ns)
 
 
 @pytest.fixture
