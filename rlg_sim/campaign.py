@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .batch_inputs import PER_ENTRY_KEYS, batch_inputs, entry_values
-from .campaign_spec import METHODS, CampaignSpec, SpecError, parse_spec, unit_samples
+from .campaign_spec import METHODS, CampaignSpec, SpecError, unit_samples
 from .config import ConfigError
 from .landing import OUTCOMES, run_landing
 from .params import Params
@@ -384,16 +384,3 @@ def run_campaign(c: Campaign, *, workers: int = 1, client: Any = None,
                           landings_run=ran_landings,
                           stopped_early=stop_at is not None and stop_at < len(chunks),
                           where=where)
-
-
-def campaign_from_directory(out_dir: Path, params_loader: Callable[[Path], Params]
-                            ) -> tuple[Params, CampaignSpec, dict[str, Any]]:
-    """The parameters, spec and manifest of the campaign written in out_dir (for resume)."""
-    import yaml
-
-    manifest_path = out_dir / "manifest.json"
-    if not manifest_path.exists():
-        raise SpecError(f"{out_dir}: no campaign to resume (no manifest.json)")
-    manifest = json.loads(manifest_path.read_text())
-    spec = parse_spec(yaml.safe_load(manifest["spec"]), str(manifest_path))
-    return params_loader(out_dir / "params.yaml"), spec, manifest

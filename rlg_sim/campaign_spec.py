@@ -38,6 +38,7 @@ import yaml
 from numpy.typing import NDArray
 from scipy.special import ndtr, ndtri
 
+from .config import ConfigError, read_yaml
 from .param_table import MODEL, ParamDef
 
 #: Sampling methods: independent pseudo-random points, Latin hypercube, scrambled Sobol'.
@@ -245,13 +246,9 @@ def load_spec(path: str | Path) -> CampaignSpec:
     """Read and parse a spec file; SpecError names the file and the problem."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SpecError(f"cannot read campaign spec {path}: {exc.strerror}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{path}: not valid YAML: {exc}") from None
+        doc = read_yaml(path, "campaign spec")
+    except ConfigError as exc:
+        raise SpecError(str(exc)) from None
     try:
         return parse_spec(doc, str(path))
     except SpecError as exc:

@@ -67,17 +67,23 @@ def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def read_sections(path: str | Path) -> dict[str, dict[str, Any]]:
-    """Read a ROS 2 parameter file into {section: {dotted.key: value}} (no validation of values)."""
+def read_yaml(path: str | Path, what: str = "parameter file") -> Any:
+    """The YAML document in `path`; ConfigError naming the file (the `what`) and the problem."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError(f"cannot read parameter file {path}: {exc.strerror}") from exc
+        raise ConfigError(f"cannot read {what} {path}: {exc.strerror}") from exc
     try:
-        doc = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+
+
+def read_sections(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameter file into {section: {dotted.key: value}} (no validation of values)."""
+    path = Path(path)
+    doc = read_yaml(path)
     if not isinstance(doc, Mapping):
         raise ConfigError(f"{path}: expected a mapping of node names to ros__parameters")
     sections: dict[str, dict[str, Any]] = {}
