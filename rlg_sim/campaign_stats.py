@@ -8,7 +8,7 @@ DRIVER_BINS equal-count bins of a number, each value of a choice), adjusted for 
 meaningless input would explain by chance with that many bins ((bins - 1) / (n - 1)) and
 floored at 0. It is model-free (a failure that needs an input in the middle of its range
 counts as much as one at an end) and needs nothing but the samples. `direction` says whether
-the failure grows (+1) or falls (-1) with a number (the sign of the rank correlation).
+the failure grows (+1) or falls (-1) with a number, or neither on the whole (None).
 """
 
 from __future__ import annotations
@@ -57,31 +57,41 @@ def bin_labels(x: NDArray, bins: int = DRIVER_BINS) -> tuple[NDArray, list[Any]]
     return b, [float(np.median(x[b == k])) for k in range(bins)]
 
 
+def _eta2(x: NDArray, y: NDArray, bins: int) -> tuple[float, int]:
+    """The raw correlation ratio of y on x's bins, and the number of bins."""
+    var = float(np.sum((y - y.mean()) ** 2))
+    b, labels = bin_labels(x, bins)
+    k = len(labels)
+    if len(y) < 3 or var == 0.0 or k < 2:
+        return 0.0, k
+    nb = np.bincount(b, minlength=k).astype(float)
+    mb = np.bincount(b, weights=y, minlength=k) / np.maximum(nb, 1.0)
+    return float(np.sum(nb * (mb - y.mean()) ** 2)) / var, k
+
+
 def sensitivity(x: NDArray, y: NDArray, bins: int = DRIVER_BINS) -> float:
     """The adjusted correlation ratio of indicator y (n,) on input x (n,), in [0, 1]."""
     y = np.asarray(y, dtype=float)
-    n = len(y)
-    var = float(np.sum((y - y.mean()) ** 2))
-    if n < 3 or var == 0.0:
-        return 0.0
-    b, labels = bin_labels(x, bins)
-    k = len(labels)
-    if k < 2:
-        return 0.0
-    nb = np.bincount(b, minlength=k).astype(float)
-    mb = np.bincount(b, weights=y, minlength=k) / np.maximum(nb, 1.0)
-    eta2 = float(np.sum(nb * (mb - y.mean()) ** 2)) / var
-    chance = (k - 1) / (n - 1)
+    eta2, k = _eta2(x, y, bins)
+    chance = (k - 1) / (len(y) - 1) if len(y) > 1 else 1.0
     return max(0.0, (eta2 - chance) / (1.0 - chance)) if chance < 1 else 0.0
 
 
-def _direction(x: NDArray, y: NDArray) -> int | None:
+def direction(x: NDArray, y: NDArray, bins: int = DRIVER_BINS) -> int | None:
+    """+1 when failure y grows with number x, -1 when it falls, None when it does neither
+    on the whole (a choice; no effect; or both ends of the range failing): the sign of the
+    rank correlation r, given only when r^2 is at least half of the correlation ratio (the
+    monotonic part carries most of the effect)."""
     x = np.asarray(x)
+    y = np.asarray(y, dtype=float)
     if x.dtype.kind not in "fiu" or np.all(y == y[0]):
         return None
     rx = np.argsort(np.argsort(x, kind="stable"), kind="stable").astype(float)
-    r = np.corrcoef(rx, y.astype(float))[0, 1]
-    return None if not math.isfinite(r) or r == 0 else (1 if r > 0 else -1)
+    r = float(np.corrcoef(rx, y)[0, 1])
+    eta2, _ = _eta2(x, y, bins)
+    if not math.isfinite(r) or r == 0 or r * r < 0.5 * eta2:
+        return None
+    return 1 if r > 0 else -1
 
 
 def failure_indicators(result: CampaignResult) -> dict[str, NDArray]:
@@ -100,7 +110,7 @@ def drivers(result: CampaignResult) -> dict[str, list[dict[str, Any]]]:
     out = {}
     for name, y in failure_indicators(result).items():
         ranked = [{"key": k, "index": round(sensitivity(result.data[k], y), 4),
-                   "direction": _direction(result.data[k], y)} for k in keys]
+                   "direction": direction(result.data[k], y)} for k in keys]
         ranked.sort(key=lambda r: -r["index"])
         out[name] = ranked
     return out

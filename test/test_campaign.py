@@ -21,7 +21,14 @@ from rlg_sim.campaign import (
     wilson,
 )
 from rlg_sim.campaign_spec import METHODS, SpecError, parse_spec, unit_samples
-from rlg_sim.campaign_stats import drivers, probabilities, replay_command, report, sensitivity
+from rlg_sim.campaign_stats import (
+    direction,
+    drivers,
+    probabilities,
+    replay_command,
+    report,
+    sensitivity,
+)
 from rlg_sim.landing import OUTCOMES, run_landing
 from rlg_sim.params import load_params
 
@@ -311,6 +318,9 @@ def test_the_sensitivity_index_ranks_the_input_that_drives_a_failure():
     assert s1 > 0.4 and sk > 0.01 and s2 < 0.005
     # a failure in the middle of the range counts as much as one at an end
     assert sensitivity(x1, np.abs(x1 - 0.5) < 0.15) > 0.4
+    assert direction(x1, y) == 1 and direction(-x1, y) == -1
+    # both ends failing is no direction; nor is a choice
+    assert direction(x1, np.abs(x1 - 0.5) > 0.35) is None and direction(kind, y) is None
 
 
 def test_the_report_names_the_slope_as_what_makes_the_gear_slide(params, reference):
