@@ -46,7 +46,7 @@ def main() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
     from rlg_sim.campaign import prepare, run_campaign
-    from rlg_sim.campaign_spec import load_spec
+    from rlg_sim.campaign_spec import load_spec, parse_spec
     from rlg_sim.params import load_params
 
     params, spec = load_params(), load_spec(SPEC)
@@ -92,6 +92,15 @@ def main() -> None:
     print(f"100,000 landings at the best rate ({best:.1f}/s): {projected:.0f} s projected "
           f"(target under {TARGET_100K_S:.0f} s: "
           f"{'met' if projected < TARGET_100K_S else 'NOT met'})")
+    # A continuous distribution on a key the plant holds per batch: a batch per landing.
+    mass = parse_spec({**{d.key: d.to_yaml() for d in spec.distributions},
+                       "base.mass_kg": {"uniform": [2.5, 3.5]}})
+    per = prepare(params, mass, 512, seed=1, chunk_size=512)
+    batched = prepare(params, spec, 512, seed=1, chunk_size=512)
+    w_per = run_campaign(per, workers=1).wall_s
+    w_batched = run_campaign(batched, workers=1).wall_s
+    print(f"with base.mass_kg uniform (one batch per landing), 1 worker: {512 / w_per:.1f} "
+          f"landings/s, {w_per / w_batched:.1f}x the batched campaign's time")
     if args.full:
         full = prepare(params, spec, 100_000, seed=1, chunk_size=2048)
         r = run_campaign(full, workers=cores)

@@ -283,6 +283,32 @@ def test_the_command_writes_and_resumes_its_directory(tmp_path, capsys):
     assert again["probabilities"] == first["probabilities"]
 
 
+def test_ctrl_c_keeps_the_finished_chunks_and_says_how_to_resume(tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(SPEC, sort_keys=False))
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rlg_nodes.cli", "campaign", str(spec), "--samples", "2000",
+         "--chunk-size", "20", "--duration", str(DURATION), "--workers", "2", "--out",
+         str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list(out.glob("chunks/chunk_*.npz")) and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    kept = len(list(out.glob("chunks/chunk_*.npz")))
+    assert 1 <= kept < 100 and f"--resume {out}" in err and f"{kept} chunks of 100" in err
+
+
 def test_early_stop_ends_at_the_first_chunk_whose_intervals_are_narrow_enough(params):
     # gentle ground: almost every landing levels, so the intervals narrow quickly
     spec = {"terrain.slope_rad": {"uniform": [0.0, 0.1]}}

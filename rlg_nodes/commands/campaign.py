@@ -159,6 +159,15 @@ def run(args: argparse.Namespace) -> int:
                               progress=bar)
     except SpecError as exc:
         return fail(str(exc))
+    except KeyboardInterrupt:
+        bar.close()
+        if out is None:
+            print("rlg campaign: interrupted (without --out nothing was kept)", file=sys.stderr)
+        else:
+            kept = len(list((out / "chunks").glob("chunk_*.npz")))
+            print(f"rlg campaign: interrupted; {kept} chunks of {len(campaign.chunks())} are "
+                  f"in {out}: `rlg campaign --resume {out}` continues", file=sys.stderr)
+        return 130
     finally:
         bar.close()
         if client is not None:
