@@ -167,8 +167,10 @@ def parse_entry(key: str, entry: Any) -> Distribution:
     if key not in SPEC_KEYS:
         close = [k for k in SPEC_KEYS if k.split(".")[-1] == key.split(".")[-1]]
         hint = f" (did you mean {close[0]}?)" if close else ""
-        raise SpecError(f"{key!r}: not a key of the parameter table{hint}; a spec names "
-                        "parameter-file keys such as ground.mu_static, terrain.slope_rad")
+        raise SpecError(f"{key!r}: not a key of the model's parameter table{hint}; a spec "
+                        "names the model's parameter-file keys (sections /** and sim_plant, "
+                        "e.g. ground.mu_static, terrain.slope_rad); a campaign lands on the "
+                        "true roll, so the IMU's and the nodes' own keys change nothing")
     d = SPEC_KEYS[key]
     numeric = d.kind in ("float",)
     if not isinstance(entry, Mapping):
