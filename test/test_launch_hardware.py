@@ -46,7 +46,10 @@ def report(stdout: str) -> list[tuple[str, str, str, str]]:
     return [(m[2], m[3], m[4], m[6]) for m in map(LINE.match, stdout.splitlines()) if m]
 
 
-def test_hardware_launch_steps_both_nodes_through_their_lifecycle(ros_env, tmp_path):
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM],
+                         ids=["ctrl-c", "sigterm"])
+def test_hardware_launch_steps_both_nodes_through_their_lifecycle(ros_env, tmp_path,
+                                                                  stop_signal):
     link = tmp_path / "ttyDXL"
     emulator = subprocess.Popen([str(BIN / "rlg"), "emulate-servos", "--link", str(link)],
                                 env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
@@ -82,7 +85,8 @@ def test_hardware_launch_steps_both_nodes_through_their_lifecycle(ros_env, tmp_p
                                         and states and imu and torque_on())
                                or launch.poll() is not None, WAIT_S)
         assert up and launch.poll() is None, (lines, len(states), len(imu), diags[-1:])
-        launch.send_signal(signal.SIGINT)  # Ctrl-C: the nodes are taken down in order
+        # Ctrl-C (or a service manager's SIGTERM): the nodes are taken down in order
+        launch.send_signal(stop_signal)
         launch.wait(timeout=WAIT_S)
         for reader in readers:
             reader.join(timeout=WAIT_S)

@@ -16,6 +16,7 @@ import datetime
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,20 +32,27 @@ class BringUpError(RuntimeError):
     why (the node's own log line when it wrote one)."""
 
 
+class InterruptedBringUpError(BringUpError):
+    """Ctrl-C (or SIGTERM) came while waiting for a node: the bring-up stops there."""
+
+
 class LifecycleClient:
     """Calls the lifecycle services of the managed nodes from a monitor node of this process.
 
     node: an rclpy node; executor: the executor spinning it (spun here while waiting);
     procs: {node name: its process} (a node that exits ends a wait at once);
-    log_dir: where each node's log is (NAME.log), for the reason of a failed transition.
+    log_dir: where each node's log is (NAME.log), for the reason of a failed transition;
+    interrupted: polled while waiting; True ends the wait with InterruptedBringUpError.
     """
 
     def __init__(self, node: Any, executor: Any, procs: dict[str, subprocess.Popen],
-                 log_dir: Path, out: Any = None) -> None:
+                 log_dir: Path, out: Any = None,
+                 interrupted: Callable[[], bool] = lambda: False) -> None:
         from lifecycle_msgs.srv import ChangeState, GetState
 
         self.node, self.executor, self.procs, self.log_dir = node, executor, procs, log_dir
         self.out = out if out is not None else sys.stdout
+        self.interrupted = interrupted
         self._change = {n: node.create_client(ChangeState, f"{n}/change_state") for n in procs}
         self._get = {n: node.create_client(GetState, f"{n}/get_state") for n in procs}
 
@@ -55,6 +63,8 @@ class LifecycleClient:
                 return True
             if self.procs[name].poll() is not None:
                 return bool(done())
+            if self.interrupted():
+                raise InterruptedBringUpError(f"{name}: interrupted while waiting")
             self.executor.spin_once(timeout_sec=0.05)
         return bool(done())
 
@@ -163,21 +173,25 @@ def run_hardware(params_file: Path, log_dir: Path, record: Path | None = None,
 
     from rlg_nodes import launch_profiles as lp
     from rlg_nodes.commands.launch import exit_report, start_nodes, stop_nodes
-    from rlg_nodes.ros_util import make_executor
+    from rlg_nodes.ros_util import StopRequest, make_executor
 
     managed = lp.MANAGED
     procs = start_nodes("hardware", params_file, log_dir, record=record,
                         extra={n: lp.override(n, "autostart", False) for n in managed},
                         visualizer=visualizer)
     lp.apply_discovery_range("hardware")  # the manager below is a participant too
-    # Ctrl-C must reach this loop as KeyboardInterrupt, with the context still up for the
-    # transitions that take the nodes down (rclpy's own handler would shut it down first).
+    # The first Ctrl-C (or SIGTERM) only sets stop.requested, which the loops below poll
+    # between spins: a KeyboardInterrupt raised inside rclpy's executor could leave it
+    # unable to take the answers the take-down needs. A second one interrupts (below).
+    stop = StopRequest().install()
     context = rclpy.context.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("launch_manager", context=context)
     executor = make_executor("single", context)
     executor.add_node(node)
-    client = LifecycleClient(node, executor, {n: procs[n] for n in managed}, log_dir)
+    taking_down = []
+    client = LifecycleClient(node, executor, {n: procs[n] for n in managed}, log_dir,
+                             interrupted=lambda: stop.requested and not taking_down)
     touched: list[str] = []
     status = 0
     try:
@@ -187,18 +201,21 @@ def run_hardware(params_file: Path, log_dir: Path, record: Path | None = None,
                   + ("Ctrl-C to stop" if duration_s is None else f"stopping in {duration_s:g} s"),
                   file=sys.stderr, flush=True)
             end = time.monotonic() + (duration_s if duration_s is not None else float("inf"))
-            while time.monotonic() < end and all(p.poll() is None for p in procs.values()):
+            while (time.monotonic() < end and not stop.requested
+                   and all(p.poll() is None for p in procs.values())):
                 executor.spin_once(timeout_sec=0.2)
+        except InterruptedBringUpError:
+            pass  # Ctrl-C during the bring-up: take down what is up
         except BringUpError as exc:
             print(f"rlg launch: bring-up stopped: {exc}", file=sys.stderr, flush=True)
             status = 1
-        except KeyboardInterrupt:
-            pass
+        taking_down.append(True)
         if not take_down(client, touched):
             status = 1
     except KeyboardInterrupt:  # a second Ctrl-C: stop the nodes without the lifecycle
         status = 1
     finally:
+        stop.restore()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
