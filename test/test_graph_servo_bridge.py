@@ -116,7 +116,10 @@ def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path, 
         assert client.spin_until(lambda: sim_now[0] > 4.2, 60)
         roll = [abs(math.degrees(r)) for _, r in seen["roll"]]
         assert max(roll) > 2.0  # it did tilt onto the slope, did not tip over ...
-        assert max(roll) < 15.0
+        # (how far it tilts depends on how promptly the bridge's cycles run: 5-7 degrees on a
+        # quiet machine, 15 under a flaky-hunt's load, where commands reach the plant late
+        # in sim time; the tip-over limit is what this bounds)
+        assert max(roll) < math.degrees(P.scenario.tip_over_roll)
         # ... and the controller's commands reached the plant through the bridge: the uphill
         # leg is shorter than the downhill one by about the slope under the stance.
         length = leg_vertical_length(np.array(seen["q"][-1]).reshape(2, 2), P.leg)
