@@ -107,6 +107,11 @@ def environment(name: str, base: dict[str, str] | None = None) -> dict[str, str]
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     env["PYTHONUNBUFFERED"] = "1"
+    # The nodes stop when the launcher dies, even by SIGKILL (ros_util.exit_with_launcher):
+    # they run in sessions of their own, so nothing else would tell them.
+    from rlg_nodes.ros_util import LAUNCHER_PID_ENV
+
+    env[LAUNCHER_PID_ENV] = str(os.getpid())
     return env
 
 

@@ -333,6 +333,26 @@ class StopRequest:
         self._previous = {}
 
 
+#: The environment variable that gives a launched node its launcher's process id.
+LAUNCHER_PID_ENV = "RLG_LAUNCHER_PID"
+
+
+def exit_with_launcher(env: dict[str, str] | None = None) -> bool:
+    """Ask the kernel for a SIGTERM when the launcher that started this process dies (Linux
+    PR_SET_PDEATHSIG), if `rlg launch` started it (RLG_LAUNCHER_PID in the environment).
+    StopRequest turns that SIGTERM into a clean stop. False when the launcher is already
+    gone (this process was orphaned before it could ask)."""
+    value = (os.environ if env is None else env).get(LAUNCHER_PID_ENV)
+    if not value or not sys.platform.startswith("linux"):
+        return True
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+    return os.getppid() == int(value)
+
+
 def _init_holding_stderr(args: list[str] | None) -> None:
     """rclpy.init(args), with what rcl writes to fd 2 meanwhile held back: passed on when it
     succeeds, dropped when it raises (rcl logs its own line about the failure, and the caller
@@ -381,6 +401,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         log.fatal(f"cannot start: {'; '.join(problems)}")
         return 2
     stop = StopRequest().install()
+    if not exit_with_launcher():
+        stop.requested = True  # the launcher is gone already: start nothing
     try:
         _init_holding_stderr(args)
     except _rclpy.RCLError as exc:  # what only rcl finds (a list of mixed types, a bad -p)

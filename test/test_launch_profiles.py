@@ -127,3 +127,57 @@ def test_robot_state_publisher_is_added_only_where_it_is_installed(monkeypatch):
     assert not lp.has_ros_package("robot_state_publisher")
     monkeypatch.delenv("AMENT_PREFIX_PATH")
     assert not lp.has_ros_package("sensor_msgs")
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is pid (Linux /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def test_the_nodes_stop_when_their_launcher_is_killed(ros_env, tmp_path):
+    import time
+
+    logs = tmp_path / "logs"
+    launch = subprocess.Popen(
+        [sys.executable, "-m", "rlg_nodes.cli", "launch", "sim", "--duration", "600",
+         "--real-time-factor", "0.01", "--no-visualizer", "--log-dir", str(logs)],
+        env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    nodes: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            ready = [f for f in logs.glob("*.log") if "ready" in f.read_text(errors="replace")]
+            if len(ready) >= 3:
+                break
+            time.sleep(0.2)
+        assert len(ready) >= 3, [f.name for f in logs.glob("*.log")]
+        nodes = _children(launch.pid)
+        assert len(nodes) >= 3
+        launch.kill()  # SIGKILL: the launcher cannot stop them itself
+        launch.wait(timeout=30)
+        deadline = time.monotonic() + 60
+        while any(map(_running, nodes)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(map(_running, nodes)), [p for p in nodes if _running(p)]
+    finally:
+        launch.kill()
+        for pid in nodes:
+            if _running(pid):
+                os.kill(pid, 9)
