@@ -1,4 +1,5 @@
-"""A campaign's figure and tables: failure probability against each input, samples.csv.
+"""A campaign's figures and tables: failure probability against each input, the spread of
+the metrics, samples.csv and report.json.
 
 One panel per varying input: the probability of each failure outcome (and of any failure)
 in each bin of the input (rlg_sim.campaign_stats.failure_curves: up to 10 equal-count bins
@@ -59,8 +60,48 @@ def write_failure_figure(result: CampaignResult, path: Path) -> Path:
     return path
 
 
+def write_distribution_figure(result: CampaignResult, path: Path) -> Path:
+    """distributions.png: histograms of the settle time [s] (levelled landings), the largest
+    |roll| [deg] and the peak joint torque [N m] (landings that touched down), each with its
+    median and 95th percentile marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    d, names = result.data, result.outcome_names()
+    touched = names != "no_touchdown"
+    panels = (("settle time after touchdown [s] (levelled)",
+               d["level_settle_s"][names == "levelled"]),
+              ("largest |roll| [deg]", np.degrees(d["max_abs_roll_rad"][touched])),
+              ("peak joint torque [N m]", d["peak_joint_torque_nm"][touched]))
+    fig, axes = plt.subplots(1, 3, figsize=(12.6, 3.4))
+    for ax, (label, x) in zip(axes, panels, strict=True):
+        x = x[np.isfinite(x)]
+        if len(x):
+            # the bulk, not the tail: a tipped gear's 200 degrees would squash the rest
+            hi = float(np.quantile(x, 0.995))
+            ax.hist(np.minimum(x, hi), bins=40, range=(float(x.min()), hi or 1.0),
+                    color="0.6")
+            for q, style in ((0.5, "-"), (0.95, "--")):
+                ax.axvline(float(np.quantile(x, q)), color="black", ls=style, lw=1,
+                           label=f"{int(q * 100)} %: {np.quantile(x, q):.3g}")
+            ax.legend(fontsize=8)
+        ax.set_xlabel(label)
+        ax.set_ylabel("landings")
+    fig.suptitle(f"{result.samples} landings: spread of the metrics (values beyond the "
+                 "99.5th percentile in the last bin)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_outputs(result: CampaignResult, report: dict[str, Any], out_dir: Path) -> list[Path]:
-    """samples.csv, report.json and failure_vs_inputs.png in out_dir; the paths written."""
+    """samples.csv, report.json, failure_vs_inputs.png and distributions.png in out_dir; the
+    paths written."""
     header, rows = samples_table(result)
     samples = out_dir / "samples.csv"
     with samples.open("w", newline="") as f:
@@ -69,4 +110,5 @@ def write_outputs(result: CampaignResult, report: dict[str, Any], out_dir: Path)
         w.writerows(rows)
     rep = out_dir / "report.json"
     rep.write_text(json.dumps(report, indent=1) + "\n")
-    return [samples, rep, write_failure_figure(result, out_dir / "failure_vs_inputs.png")]
+    return [samples, rep, write_failure_figure(result, out_dir / "failure_vs_inputs.png"),
+            write_distribution_figure(result, out_dir / "distributions.png")]

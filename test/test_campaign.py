@@ -268,8 +268,8 @@ def test_the_command_writes_and_resumes_its_directory(tmp_path, capsys):
             str(DURATION), "--workers", "1", "--seed", "5"]
     assert main([*args, "--out", str(out), "--json"]) == 0
     first = json.loads(capsys.readouterr().out)
-    for name in ("samples.csv", "report.json", "failure_vs_inputs.png", "manifest.json",
-                 "spec.yaml", "params.yaml"):
+    for name in ("samples.csv", "report.json", "failure_vs_inputs.png", "distributions.png",
+                 "manifest.json", "spec.yaml", "params.yaml"):
         assert (out / name).is_file(), name
     assert first["samples"] == 60 and first["seed"] == 5
     assert set(first["probabilities"]) == set(OUTCOMES)

@@ -46,8 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="run the chunks on this Dask distributed scheduler's workers "
                        "(each needs rlg installed)")
     p.add_argument("--out", type=Path, metavar="DIR", default=None,
-                   help="write the chunks as they finish, samples.csv, report.json and "
-                   "failure_vs_inputs.png")
+                   help="write the chunks as they finish, samples.csv, report.json, "
+                   "failure_vs_inputs.png and distributions.png")
     p.add_argument("--resume", type=Path, metavar="DIR", default=None,
                    help="continue the campaign written in DIR (its chunks are kept)")
     p.add_argument("--until-ci", type=float, metavar="W", default=None,
