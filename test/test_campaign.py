@@ -292,7 +292,7 @@ def test_ctrl_c_keeps_the_finished_chunks_and_says_how_to_resume(tmp_path):
     spec.write_text(yaml.safe_dump(SPEC, sort_keys=False))
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rlg_nodes.cli", "campaign", str(spec), "--samples", "2000",
+        [sys.executable, "-m", "rlg_nodes.cli", "campaign", str(spec), "--samples", "40000",
          "--chunk-size", "20", "--duration", str(DURATION), "--workers", "2", "--out",
          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -306,7 +306,8 @@ def test_ctrl_c_keeps_the_finished_chunks_and_says_how_to_resume(tmp_path):
         proc.kill()
     assert proc.returncode == 130, err
     kept = len(list(out.glob("chunks/chunk_*.npz")))
-    assert 1 <= kept < 100 and f"--resume {out}" in err and f"{kept} chunks of 100" in err
+    # (2000 chunks: about a minute of work; the signal comes after the first)
+    assert 1 <= kept < 2000 and f"--resume {out}" in err and f"{kept} chunks of 2000" in err
 
 
 def test_early_stop_ends_at_the_first_chunk_whose_intervals_are_narrow_enough(params):

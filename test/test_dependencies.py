@@ -51,6 +51,7 @@ DEPENDENCIES: dict[str, Dependency] = {
     "imageio_ffmpeg": Dependency(None, "imageio-ffmpeg", readme_pip=True),
     "mcap": Dependency(None, "mcap", readme_pip=True),
     "rosbags": Dependency(None, "rosbags", readme_pip=True),
+    "distributed": Dependency(None, "distributed", readme_pip=True),
     # ROS 2 packages: rosdep keys are their names; in the venv the pinned wheels bring them
     "rclpy": Dependency("rclpy", "ros-jazzy-rclpy"),
     "rcl_interfaces": Dependency("rcl_interfaces", "ros-jazzy-rclpy"),
