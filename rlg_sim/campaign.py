@@ -49,6 +49,8 @@ RESULT_FIELDS = ("outcome", "touchdown_s", "level_settle_s", "max_abs_roll_rad",
 CONFIDENCE = 0.95
 #: Chunk size by default: each task carries thousands of landings (one compiled batch).
 DEFAULT_CHUNK = 2048
+#: How often [s] run_campaign looks at its stop request while chunks run.
+POLL_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -290,12 +292,17 @@ class _Inline:
 def run_campaign(c: Campaign, *, workers: int = 1, client: Any = None,
                  out_dir: Path | None = None, resume: bool = False,
                  until_ci: float | None = None,
-                 progress: Callable[[float], None] | None = None) -> CampaignResult:
+                 progress: Callable[[float], None] | None = None,
+                 stop: Callable[[], bool] | None = None) -> CampaignResult:
     """Run (or, with resume and out_dir, continue) campaign c.
 
     workers: local processes (1: in this process); client: a distributed.Client, whose
     cluster runs the chunks instead. until_ci: stop once every outcome's interval is
     narrower than this. progress(fraction of the samples counted) as chunks finish.
+    stop: polled between chunks (at least every POLL_S); True cancels what is queued, lets
+    the running chunks end (kept on disk with out_dir) and raises KeyboardInterrupt, from
+    here, where no executor lock is held (a Ctrl-C's own KeyboardInterrupt can land inside
+    the executor's bookkeeping and hang its shutdown).
     """
     if until_ci is not None and not 0 < until_ci < 1:
         raise SpecError(f"until_ci {until_ci!r}: expected a width in (0, 1)")
@@ -330,7 +337,11 @@ def run_campaign(c: Campaign, *, workers: int = 1, client: Any = None,
             return client.submit(run_chunk, c, a, b, pure=False)
 
         def wait(fs: list) -> set:
-            return set(distributed.wait(fs, return_when="FIRST_COMPLETED").done)
+            try:
+                return set(distributed.wait(fs, timeout=POLL_S,
+                                            return_when="FIRST_COMPLETED").done)
+            except TimeoutError:  # (distributed's timeout raises)
+                return set()
         executor: Any = None
     else:
         workers = max(1, int(workers))
@@ -347,7 +358,7 @@ def run_campaign(c: Campaign, *, workers: int = 1, client: Any = None,
             return executor.submit(run_chunk, c, a, b)
 
         def wait(fs: list) -> set:
-            return cf.wait(fs, return_when=cf.FIRST_COMPLETED).done
+            return cf.wait(fs, timeout=POLL_S, return_when=cf.FIRST_COMPLETED).done
     todo = [k for k in range(len(chunks)) if k not in done]
     # With an early stop, keep only a few chunks in flight past the counted prefix, so a
     # campaign that stops wastes little; without, queue them all.
@@ -358,6 +369,8 @@ def run_campaign(c: Campaign, *, workers: int = 1, client: Any = None,
     ran = ran_landings = 0
     try:
         while stop_at is None and (todo or running):
+            if stop is not None and stop():
+                raise KeyboardInterrupt
             while todo and len(running) < window:
                 k = todo.pop(0)
                 running[submit(k)] = k

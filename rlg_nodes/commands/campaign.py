@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sys
 from pathlib import Path
 
@@ -153,10 +154,20 @@ def run(args: argparse.Namespace) -> int:
             shutil.copyfile(spec_path, out / "spec.yaml")
         save_params(campaign.params, out / "params.yaml")
     bar = ProgressBar(campaign.samples)
+    # The first Ctrl-C (or SIGTERM) asks run_campaign to stop between chunks; a second one
+    # interrupts at once.
+    asked: list[int] = []
+
+    def on_signal(signum: int, frame: object) -> None:
+        if asked:
+            raise KeyboardInterrupt
+        asked.append(signum)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = run_campaign(campaign, workers=workers, client=client, out_dir=out,
                               resume=args.resume is not None, until_ci=args.until_ci,
-                              progress=bar)
+                              progress=bar, stop=lambda: bool(asked))
     except SpecError as exc:
         return fail(str(exc))
     except KeyboardInterrupt:
@@ -169,6 +180,8 @@ def run(args: argparse.Namespace) -> int:
                   f"in {out}: `rlg campaign --resume {out}` continues", file=sys.stderr)
         return 130
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         bar.close()
         if client is not None:
             client.close()
