@@ -3,6 +3,7 @@ and what the report says about them."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -294,7 +295,8 @@ def test_ctrl_c_keeps_the_finished_chunks_and_says_how_to_resume(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "rlg_nodes.cli", "campaign", str(spec), "--samples", "40000",
          "--chunk-size", "20", "--duration", str(DURATION), "--workers", "2", "--out",
-         str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+         str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)  # its own group: the cleanup below takes its workers too
     try:
         deadline = time.monotonic() + 240
         while not list(out.glob("chunks/chunk_*.npz")) and time.monotonic() < deadline:
@@ -303,7 +305,9 @@ def test_ctrl_c_keeps_the_finished_chunks_and_says_how_to_resume(tmp_path):
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
     finally:
-        proc.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
     assert proc.returncode == 130, err
     kept = len(list(out.glob("chunks/chunk_*.npz")))
     # (2000 chunks: about a minute of work; the signal comes after the first)
