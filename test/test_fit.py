@@ -104,7 +104,9 @@ def test_a_bag_with_imu_roll_instead_of_imu_data_is_read_alike(data, tmp_path):
     # may be missing from either); only their times differ: unstamped, imu/roll is timed
     # by the joint_states before it
     assert len(b.roll) >= 0.95 * len(a.roll)
-    assert np.abs(b.roll[:, None] - a.roll[None, :]).min(axis=1).max() < 1e-9
+    # (an imu/roll whose imu/data twin was dropped finds only a neighbour sample's estimate)
+    twin = np.abs(b.roll[:, None] - a.roll[None, :]).min(axis=1) < 1e-9
+    assert np.mean(twin) >= 0.95
     assert np.max(np.abs(b.roll)) > math.radians(3)
     landing = read_recorded(other, "b", leg, tmp_path, [])
     assert np.isfinite(landing.roll).all() and landing.t[0] < 0 < landing.t[-1]

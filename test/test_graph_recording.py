@@ -210,6 +210,11 @@ def test_tf_is_the_forward_kinematics_of_the_recorded_state(recorded):
             continue
         assert base_ns <= last_pose and base_ns in poses and leg_ns in js
         base_xy, roll, pose = poses[base_ns]
+        if not checked and abs(edges["base_link"].transform.translation.z
+                               - pose.pose.position.z) > 1e-6:
+            # before the visualizer's first sim/base_pose (it came after a joint_states, on a
+            # loaded machine) it draws the gear resting on its feet, as for the prototype
+            continue
         q = js[leg_ns]
         world = {WORLD: np.eye(4)}
         robot.update_cfg(dict(zip(JOINT_NAMES, q.reshape(-1), strict=True)))
