@@ -160,6 +160,25 @@ def wait_for_counts(mcap_file: Path, want: dict[str, int], timeout_s: float = DE
         time.sleep(0.1)
 
 
+def wait_until_quiet(mcap_file: Path, topic: str, total: int, quiet_s: float = 3.0,
+                     timeout_s: float = DEADLINE_S) -> int:
+    """Poll the flushed count of a best-effort `topic` until it reaches `total` or has not
+    grown for `quiet_s` (longer than the recorder's flush period); that count. For a stream
+    whose publisher has finished: what has not arrived by then was dropped by the transport."""
+    from rlg_nodes.bags import scan_counts
+
+    deadline = time.monotonic() + timeout_s
+    last, since = -1, time.monotonic()
+    while True:
+        n = scan_counts(mcap_file).get(topic, 0)
+        now = time.monotonic()
+        if n >= total or (n == last and now - since >= quiet_s) or now > deadline:
+            return n
+        if n != last:
+            last, since = n, now
+        time.sleep(0.1)
+
+
 def record_landing(env: dict, out_dir: Path, name: str, slope_deg: float,
                    duration_s: float = 3.0, rate_hz: float = 200.0
                    ) -> tuple[Path, dict]:

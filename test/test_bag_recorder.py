@@ -25,6 +25,7 @@ from bag_helpers import (
     stop,
     wait_for_counts,
     wait_for_file,
+    wait_until_quiet,
 )
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
@@ -46,15 +47,18 @@ def _read_all(bag: Path) -> dict[str, list]:
 
 
 def test_records_1khz_streams_completely(ros_env, tmp_path):
-    """At 1 kHz on a reliable and a best-effort topic every published message is in the bag
-    (with a queue for the whole stream: the property is no loss short of the queue bound).
+    """At 1 kHz every message of the reliable topic is in the bag, in order (with a queue for
+    the whole stream: the property is no loss short of the queue bound), and the best-effort
+    topic's are there in order without duplicates, short of what the transport dropped.
 
     With the default queue_depth of 1000 per topic a flaky-hunt run (two CPU hogs and the
     other test worker on 2 cores) lost 9 of 2000 reliable joint_states: the recorder's
     Python side got too little CPU to take 2 kHz as it came, fell more than 1000 messages
     behind, and a history of 1000 (the reader's, or the test writer's until acknowledged)
     dropped the oldest, as KEEP_LAST does. That is the documented bound (queue_depth), not a
-    loss this test is about; both histories now hold the whole stream."""
+    loss this test is about; both histories now hold the whole stream. A CI run lost 1 of
+    2000 best-effort imu/roll: best effort means DDS may drop a sample under load (nothing
+    resends it), so that stream is held to 99 %, and to order and uniqueness."""
     rec = start_recorder(ros_env, tmp_path, "khz", "queue_depth:=4000")
     bag = tmp_path / "khz"
     wait_for_file(mcap_path(bag), rec)
@@ -66,8 +70,9 @@ def test_records_1khz_streams_completely(ros_env, tmp_path):
                             "--qos", "sensor", "--rate-hz", "1000", "--count", "2000")]
     for p in pubs:
         publisher_result(p)
-    want = {"/joint_states": 2000, "/imu/roll": 2000}
-    wait_for_counts(mcap_path(bag), want, proc=rec)
+    wait_for_counts(mcap_path(bag), {"/joint_states": 2000, "/imu/roll": 1980}, proc=rec)
+    n_roll = wait_until_quiet(mcap_path(bag), "/imu/roll", 2000)
+    want = {"/joint_states": 2000, "/imu/roll": n_roll}
     seen_ns = time.time_ns()  # every message had been received and written by now
     rc, err = stop(rec)
     assert rc == 0, err
@@ -85,7 +90,9 @@ def test_records_1khz_streams_completely(ros_env, tmp_path):
         assert qos["/imu/roll"].reliability.name == "BEST_EFFORT"
     msgs = _read_all(bag)
     assert [m.position[0] for _, m in msgs["/joint_states"]] == [float(k) for k in range(2000)]
-    assert [m.data for _, m in msgs["/imu/roll"]] == [float(k) for k in range(2000)]
+    rolls = [m.data for _, m in msgs["/imu/roll"]]
+    assert len(rolls) >= 1980 and set(rolls) <= {float(k) for k in range(2000)}
+    assert rolls == sorted(set(rolls))  # in order, none twice
     for topic, items in msgs.items():
         times = [t for t, _ in items]
         assert times == sorted(times), topic

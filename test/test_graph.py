@@ -195,7 +195,9 @@ def test_killing_the_controller_mid_landing_leaves_the_gear_holding(domain, tmp_
         assert seen["touchdown"][-1] is True  # the detector keeps its state
     finally:
         client.close()
-        codes = stop_nodes(procs)
+        # A generous grace per signal: once a flaky-hunt run (2 CPU hogs) SIGKILLed a plant
+        # that had not finished its clean stop within 3 x 5 s; the exit status is the point.
+        codes = stop_nodes(procs, grace_s=15.0)
     assert codes["touchdown_detector"] == 0 and codes["sim_plant"] == 0
 
 
