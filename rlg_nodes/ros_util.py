@@ -48,6 +48,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from rlg_nodes.node_params import EXECUTOR, all_params
 from rlg_nodes.ros_args import logger_name, params_file_errors, rcl_init_error
+from rlg_nodes.stop_signals import StopRequest
 from rlg_sim.param_table import ParamDef
 
 
@@ -301,38 +302,6 @@ def unknown_parameters(node: Node) -> str | None:
     return None
 
 
-class StopRequest:
-    """SIGINT / SIGTERM as a request the spin loop honours between callbacks.
-
-    rclpy's own handlers shut the context down at once, under a callback that is still
-    running: its next publish then fails and the executor logs a FATAL traceback for a clean
-    stop. Here the first signal only sets `requested`; the loop ends after the callback in
-    hand, and the node is destroyed in order. A second signal interrupts whatever runs (a
-    start-up that hangs on a device), as Ctrl-C does by default.
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._previous = {}
-
-    def install(self) -> StopRequest:
-        for sig in self.SIGNALS:
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-
-    def restore(self) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous = {}
-
-
 #: The environment variable that gives a launched node its launcher's process id.
 LAUNCHER_PID_ENV = "RLG_LAUNCHER_PID"
 
@@ -351,6 +320,26 @@ def exit_with_launcher(env: dict[str, str] | None = None) -> bool:
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
     return os.getppid() == int(value)
+
+
+def lower_priority(increment: int) -> int:
+    """Raise the nice value of every thread of this process by `increment` (to at most 19);
+    the calling thread's nice value after. On Linux nice is per thread and os.nice() moves
+    only the caller's: the threads rclpy and the DDS started before (discovery, receive,
+    events) would keep the default and compete with the loop's processes. Threads started
+    later inherit their creator's value. Raising it needs no privilege."""
+    target = min(os.getpriority(os.PRIO_PROCESS, 0) + int(increment), 19)
+    try:
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:  # no procfs: the calling thread only
+        threads = [0]
+    for tid in threads:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < target:
+                os.setpriority(os.PRIO_PROCESS, tid, target)
+        except OSError:  # (the thread ended meanwhile)
+            pass
+    return os.getpriority(os.PRIO_PROCESS, 0)
 
 
 def _init_holding_stderr(args: list[str] | None) -> None:

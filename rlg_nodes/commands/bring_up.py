@@ -173,7 +173,8 @@ def run_hardware(params_file: Path, log_dir: Path, record: Path | None = None,
 
     from rlg_nodes import launch_profiles as lp
     from rlg_nodes.commands.launch import exit_report, start_nodes, stop_nodes
-    from rlg_nodes.ros_util import StopRequest, make_executor
+    from rlg_nodes.ros_util import make_executor
+    from rlg_nodes.stop_signals import StopRequest
 
     managed = lp.MANAGED
     procs = start_nodes("hardware", params_file, log_dir, record=record,

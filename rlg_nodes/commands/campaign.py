@@ -6,10 +6,10 @@ import argparse
 import json
 import os
 import shutil
-import signal
 import sys
 from pathlib import Path
 
+from rlg_nodes.stop_signals import StopRequest
 from rlg_sim.config import ConfigError
 
 
@@ -156,18 +156,11 @@ def run(args: argparse.Namespace) -> int:
     bar = ProgressBar(campaign.samples)
     # The first Ctrl-C (or SIGTERM) asks run_campaign to stop between chunks; a second one
     # interrupts at once.
-    asked: list[int] = []
-
-    def on_signal(signum: int, frame: object) -> None:
-        if asked:
-            raise KeyboardInterrupt
-        asked.append(signum)
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest().install()
     try:
         result = run_campaign(campaign, workers=workers, client=client, out_dir=out,
                               resume=args.resume is not None, until_ci=args.until_ci,
-                              progress=bar, stop=lambda: bool(asked))
+                              progress=bar, stop=lambda: stop.requested)
     except SpecError as exc:
         return fail(str(exc))
     except KeyboardInterrupt:
@@ -180,8 +173,7 @@ def run(args: argparse.Namespace) -> int:
                   f"in {out}: `rlg campaign --resume {out}` continues", file=sys.stderr)
         return 130
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stop.restore()
         bar.close()
         if client is not None:
             client.close()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 
 
@@ -35,24 +34,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-
-
 def run(args: argparse.Namespace) -> int:
+    from rlg_nodes.stop_signals import StopRequest
+
+    # SIGINT and SIGTERM (launchers and test harnesses send both) only set a flag from here
+    # on: one that comes while the pty is being set up, or while the path is being printed,
+    # waits for the loop instead of skipping the clean-up, and a second one cannot interrupt
+    # close() halfway (no link left behind). (A sigwait() here once waited forever: the
+    # signal had gone to a numpy thread, which does not block it.)
+    stop = StopRequest(second_interrupts=False).install()
     from rlg_nodes.emulators.ax18 import ServoBusEmulator, ServoModel
 
-    # SIGINT and SIGTERM (launchers and test harnesses send both) are blocked from here on
-    # and taken by sigwait below: one that comes while the pty is being set up, or while the
-    # path is being printed, waits for the loop instead of skipping the clean-up; the serving
-    # thread inherits the mask, so it is never the thread the kernel picks; and a second
-    # signal cannot interrupt close() halfway (no link left behind).
-    signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
     try:
         emulator = ServoBusEmulator(args.ids, baud=args.baud,
                                     return_delay_us=args.return_delay_us,
                                     realistic_timing=args.timing, link_path=args.link,
                                     model=ServoModel(law=args.law))
     except ValueError as exc:
+        stop.restore()
         print(f"rlg emulate-servos: {exc}", file=sys.stderr)
         return 2
     try:
@@ -61,9 +60,10 @@ def run(args: argparse.Namespace) -> int:
         print(emulator.port, flush=True)
         print(f"emulating AX-18A ids {' '.join(map(str, args.ids))} on {emulator.device}; "
               "Ctrl-C to stop", file=sys.stderr, flush=True)
-        signal.sigwait(_STOP_SIGNALS)
+        stop.wait()
     finally:
         emulator.close()
+        stop.restore()
     return 0
 
 
