@@ -44,10 +44,10 @@ stamp (sim time; exact until a sim/reset restarts the scenario).
 All geometry is rlg_sim.scene's (itself rlg_sim.gear_geometry's forward kinematics); this
 node only turns it into messages. Timers run on the wall clock, so a sim clock at any rate
 (or paused) does not change what the node costs, and it never holds the control loop: it
-publishes nothing the loop waits for, and it raises its nice value by ``niceness`` (10), so
-on a busy machine the loop's processes are scheduled first. The launch profiles run it on
-wall time also in the sim (everything it publishes carries its inputs' stamps; on sim time
-it would wake for each /clock message).
+publishes nothing the loop waits for, and it raises the nice value of all its threads (the
+DDS's too) by ``niceness`` (10), so on a busy machine the loop's processes are scheduled
+first. The launch profiles run it on wall time also in the sim (everything it publishes
+carries its inputs' stamps; on sim time it would wake for each /clock message).
 The newest message of a topic is refused (counted per reason, a throttled warning; the node
 runs on and draws the last state it accepted) when its joint names repeat or miss a joint,
 its positions are not one per name or not what a servo reports (NaN, inf, beyond the
@@ -60,7 +60,6 @@ ticks published.
 from __future__ import annotations
 
 import math
-import os
 import sys
 from collections.abc import Callable
 from functools import partial
@@ -82,7 +81,13 @@ from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.input_checks import Refusal, joint_index, unit_quaternion, within
 from rlg_nodes.level_controller import roll_from_quaternion
 from rlg_nodes.node_params import node_params
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.ros_util import (
+    StartupError,
+    ThrottledLog,
+    declare_parameters,
+    lower_priority,
+    run_node,
+)
 from rlg_sim.config import ConfigError
 from rlg_sim.params import load_params
 from rlg_sim.plant import JOINT_NAMES, LEGS
@@ -148,8 +153,8 @@ class GearVisualizer(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.warn = ThrottledLog(self.get_logger())
         self.p = declare_parameters(self, PARAMS, on_change=self._on_change)
-        if self.p["niceness"]:  # the loop's nodes first (raising it needs no privilege)
-            os.nice(self.p["niceness"])
+        if self.p["niceness"]:  # the loop's nodes first, DDS threads included
+            lower_priority(self.p["niceness"])
         path = self.p["config_file"] or None
         try:
             self.params = load_params(path)

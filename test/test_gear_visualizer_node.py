@@ -168,9 +168,13 @@ def test_the_prototype_stands_on_its_lowest_foot_rolled_by_the_imu(viewer):
                 and "estimated +5.73" in viewer.markers[("roll", 0)].text,
                 "a tick drawing the joint_states and imu/data sent", send)
     world = _check_tree(viewer, resting_base(PARAMS, roll, Q), roll, Q)
-    # a display gives way to the loop: its nice value is the file's niceness above ours
-    fields = Path(f"/proc/{viewer.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-    assert int(fields[16]) == min(os.nice(0) + 10, 19)
+    # a display gives way to the loop: the nice value of each of its threads (rclpy's and
+    # the DDS's as well as the main one) is the file's niceness above ours
+    tasks = sorted(Path(f"/proc/{viewer.proc.pid}/task").iterdir())
+    assert len(tasks) > 1  # (the DDS runs threads of its own)
+    for task in tasks:
+        fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        assert int(fields[16]) == min(os.nice(0) + 10, 19), task
     feet_z = [world[f"{leg}_foot"][2, 3] for leg in ("left", "right")]
     assert min(feet_z) == pytest.approx(0.0, abs=1e-9) and max(feet_z) > 1e-3
     # no base pose measured: world -> base_link carries the joint_states stamp too
