@@ -81,11 +81,11 @@ from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.input_checks import Refusal, joint_index, unit_quaternion, within
 from rlg_nodes.level_controller import roll_from_quaternion
 from rlg_nodes.node_params import node_params
+from rlg_nodes.priority import lower_priority
 from rlg_nodes.ros_util import (
     StartupError,
     ThrottledLog,
     declare_parameters,
-    lower_priority,
     run_node,
 )
 from rlg_sim.config import ConfigError

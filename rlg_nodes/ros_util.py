@@ -322,26 +322,6 @@ def exit_with_launcher(env: dict[str, str] | None = None) -> bool:
     return os.getppid() == int(value)
 
 
-def lower_priority(increment: int) -> int:
-    """Raise the nice value of every thread of this process by `increment` (to at most 19);
-    the calling thread's nice value after. On Linux nice is per thread and os.nice() moves
-    only the caller's: the threads rclpy and the DDS started before (discovery, receive,
-    events) would keep the default and compete with the loop's processes. Threads started
-    later inherit their creator's value. Raising it needs no privilege."""
-    target = min(os.getpriority(os.PRIO_PROCESS, 0) + int(increment), 19)
-    try:
-        threads = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:  # no procfs: the calling thread only
-        threads = [0]
-    for tid in threads:
-        try:
-            if os.getpriority(os.PRIO_PROCESS, tid) < target:
-                os.setpriority(os.PRIO_PROCESS, tid, target)
-        except OSError:  # (the thread ended meanwhile)
-            pass
-    return os.getpriority(os.PRIO_PROCESS, 0)
-
-
 def _init_holding_stderr(args: list[str] | None) -> None:
     """rclpy.init(args), with what rcl writes to fd 2 meanwhile held back: passed on when it
     succeeds, dropped when it raises (rcl logs its own line about the failure, and the caller
