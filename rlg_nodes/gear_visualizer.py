@@ -76,6 +76,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from rlg_nodes.cdr_template import CdrTemplate
 from rlg_nodes.commands.urdf import urdf_for_file
 from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.input_checks import Refusal, joint_index, unit_quaternion, within
@@ -330,6 +331,13 @@ class GearVisualizer(Node):
                                                     _color(0.1, 0.7, 0.2)))]
         self.m_text = marker("roll", Marker.TEXT_VIEW_FACING, _color(1.0, 1.0, 1.0),
                              (0.0, 0.0, 0.02))
+        #: by the index _marker_frame's layout gives them
+        self._all_markers = [self.m_base, self.m_links, self.m_joints, self.m_feet,
+                             *self.m_ground, *self.m_contact, *self.m_roll_lines, self.m_text]
+        self._transform_templates = [self._transform_template(k)
+                                     for k in range(len(self._transforms))]
+        #: {layout: CdrTemplate}: one per combination of markers and text length met
+        self._marker_templates: dict[tuple, CdrTemplate] = {}
 
     def _tick(self) -> None:
         self._take_latest()
@@ -345,29 +353,43 @@ class GearVisualizer(Node):
             roll = self.roll_estimate if self.roll_estimate is not None else 0.0
             base_xy, base_stamp = resting_base(self.params, roll, q), stamp
         poses = frame_poses(self.params, base_xy, roll, q)
-        for msg, edge in zip(self._transforms, tree_transforms(poses), strict=True):
-            msg.header.stamp = base_stamp if edge.parent == WORLD else stamp
-            t, r = msg.transform.translation, msg.transform.rotation
-            t.x, t.y, t.z = (float(v) for v in edge.translation)
-            r.x, r.y, r.z, r.w = (float(v) for v in edge.rotation)
-            self.pub_transforms.publish(msg)
-        self.pub_markers.publish(MarkerArray(markers=self._markers(poses, stamp)))
+        # Published as bytes from templates (rlg_nodes.cdr_template): rclpy's conversion of
+        # each message cost the loop's latency more than anything else the tick does.
+        for k, edge in enumerate(tree_transforms(poses)):
+            s = base_stamp if edge.parent == WORLD else stamp
+            self.pub_transforms.publish(self._transform_templates[k].fill(
+                np.concatenate((edge.translation, edge.rotation)), (s.sec, s.nanosec)))
+        layout, floats, text = self._marker_frame(poses, stamp)
+        template = self._marker_templates.get(layout)
+        if template is None:
+            template = self._marker_templates[layout] = CdrTemplate(
+                partial(self.marker_array, layout), len(floats), 2 * len(layout[0]),
+                len(text.encode()))
+        ints = np.tile((stamp.sec, stamp.nanosec), len(layout[0]))
+        self.pub_markers.publish(template.fill(floats, ints, text))
         self.ticks += 1
 
-    def _markers(self, poses: dict[str, tuple[np.ndarray, np.ndarray]],
-                 stamp: Any) -> list[Marker]:
+    def _transform_template(self, k: int) -> CdrTemplate:
+        msg = self._transforms[k]
+
+        def build(floats: np.ndarray, ints: np.ndarray, text: str) -> TransformStamped:
+            t, r = msg.transform.translation, msg.transform.rotation
+            t.x, t.y, t.z, r.x, r.y, r.z, r.w = (float(v) for v in floats)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = int(ints[0]), int(ints[1])
+            return msg
+        return CdrTemplate(build, 7, 2)
+
+    def _marker_frame(self, poses: dict[str, tuple[np.ndarray, np.ndarray]],
+                      stamp: Any) -> tuple[tuple, np.ndarray, str]:
+        """One tick's markers as numbers: (layout, floats, text). layout: the markers in
+        publication order as (marker index, field kind, value count), and each one's action;
+        floats: their values in that order (base pose, points in the world frame [m], the
+        text's position); text: the roll label. marker_array(layout, floats, ...) builds them."""
         fig = figure(poses)
-        out = []
         pos, rot = poses["base_link"]
-        m = self.m_base
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in pos)
-        o = m.pose.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in rot)
-        out.append(m)
-        for m, points in ((self.m_links, fig.links), (self.m_joints, fig.joints),
-                          (self.m_feet, fig.feet)):
-            m.points = _points(points)
-            out.append(m)
+        entries: list[tuple[int, str, np.ndarray]] = [(0, "pose", np.concatenate((pos, rot)))]
+        for i, points in ((1, fig.links), (2, fig.joints), (3, fig.feet)):
+            entries.append((i, "points", points))
         t = stamp.sec + 1e-9 * stamp.nanosec
         feet_x = fig.feet_planar[:, 0]
         half = self.p["ground_half_width_m"]
@@ -376,35 +398,51 @@ class GearVisualizer(Node):
         else:  # the prototype: the plane its lowest foot was put on
             ground = np.zeros((2, GROUND_POINTS, 3))
             ground[..., 1] = -(feet_x[:, None] + np.linspace(-half, half, GROUND_POINTS))
-        for m, line in zip(self.m_ground, ground, strict=True):
-            m.points = _points(line)
-            out.append(m)
+        entries += [(4 + k, "points", line) for k, line in enumerate(ground)]
+        actions = []
         if all(c is not None for c in self.contact):
             friction, normal = zip(*self.contact, strict=True)
             forces = contact_forces(self.terrain, fig.feet_planar, t, friction, normal)
-            for m, foot, force, fn in zip(self.m_contact, fig.feet, forces, normal,
-                                          strict=True):
-                m.action = Marker.ADD if fn > 0.0 else Marker.DELETE
-                m.points = _points(np.stack([foot, foot + self.p["force_scale_m_per_n"]
-                                             * force]))
-                out.append(m)
+            for k, (foot, force, fn) in enumerate(zip(fig.feet, forces, normal, strict=True)):
+                entries.append((6 + k, "points", np.stack(
+                    [foot, foot + self.p["force_scale_m_per_n"] * force])))
+                actions.append(Marker.ADD if fn > 0.0 else Marker.DELETE)
         ahead = fig.centre + np.array([ROLL_LINE_AHEAD_M, 0.0, 0.0])
         words = []
-        for m, value, name in zip(self.m_roll_lines, (self.roll_estimate, self.true_roll),
-                                  ("estimated", "true"), strict=True):
+        for k, (value, name) in enumerate(zip((self.roll_estimate, self.true_roll),
+                                              ("estimated", "true"), strict=True)):
             if value is None:
                 continue
-            m.points = _points(roll_line(ahead, value, ROLL_LINE_HALF_M))
-            out.append(m)
+            entries.append((8 + k, "points", roll_line(ahead, value, ROLL_LINE_HALF_M)))
             words.append(f"{name} {math.degrees(value):+.2f} deg")
-        m = self.m_text
-        m.pose.position.x, m.pose.position.y = float(fig.centre[0]), float(fig.centre[1])
-        m.pose.position.z = float(fig.centre[2]) + 0.1
-        m.text = "roll: " + (", ".join(words) if words else "no imu/data")
-        out.append(m)
-        for m in out:
-            m.header.stamp = stamp
-        return out
+        entries.append((10, "position", fig.centre + np.array([0.0, 0.0, 0.1])))
+        text = "roll: " + (", ".join(words) if words else "no imu/data")
+        layout = (tuple((i, kind, v.size) for i, kind, v in entries), tuple(actions))
+        return layout, np.concatenate([np.ravel(v) for _, _, v in entries]), text
+
+    def marker_array(self, layout: tuple, floats: np.ndarray, ints: np.ndarray,
+                     text: str) -> MarkerArray:
+        """The MarkerArray of a _marker_frame (layout, floats, text), each marker stamped
+        with its pair of ints (sec, nanosec): what a tick publishes, as a message."""
+        entries, actions = layout
+        markers = self._all_markers
+        out, at = [], 0
+        for k, (i, kind, n) in enumerate(entries):
+            m, v = markers[i], floats[at:at + n]
+            at += n
+            if kind == "pose":
+                p, o = m.pose.position, m.pose.orientation
+                p.x, p.y, p.z, o.x, o.y, o.z, o.w = (float(x) for x in v)
+            elif kind == "position":
+                m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in v)
+            else:
+                m.points = _points(np.reshape(v, (-1, 3)))
+            m.header.stamp.sec, m.header.stamp.nanosec = int(ints[2 * k]), int(ints[2 * k + 1])
+            out.append(m)
+        for m, action in zip(self.m_contact, actions, strict=False):
+            m.action = action
+        self.m_text.text = text
+        return MarkerArray(markers=out)
 
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus(level=DiagnosticStatus.OK, name=NODE_NAME,
