@@ -89,14 +89,19 @@ def planar_to_world(xy: ArrayLike) -> NDArray:
     """Planar-world points (..., 2) [m] (x right, y up) in REP 103's world (..., 3) [m]:
     (0, -x, y)."""
     xy = np.asarray(xy, dtype=float)
-    return np.stack([np.zeros_like(xy[..., 0]), -xy[..., 0], xy[..., 1]], axis=-1)
+    out = np.zeros(xy.shape[:-1] + (3,))
+    out[..., 1] = -xy[..., 0]
+    out[..., 2] = xy[..., 1]
+    return out
 
 
 def quaternion_about_x(angle: ArrayLike) -> NDArray:
     """The unit quaternion (..., 4) as (x, y, z, w) of a rotation by `angle` [rad] about x."""
     half = 0.5 * np.asarray(angle, dtype=float)
-    zero = np.zeros_like(half)
-    return np.stack([np.sin(half), zero, zero, np.cos(half)], axis=-1)
+    out = np.zeros(half.shape + (4,))
+    out[..., 0] = np.sin(half)
+    out[..., 3] = np.cos(half)
+    return out
 
 
 def link_poses(params: Params, base_xy: ArrayLike, roll: ArrayLike,
