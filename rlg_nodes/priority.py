@@ -7,9 +7,9 @@ Two things decide what a thread gets on a busy Linux machine, and a niceness mus
   Debian and Ubuntu): the scheduler first shares the CPU between sessions, fairly, and a
   thread's nice counts only against threads of its own session. `rlg launch` starts each
   node in a session of its own, so a niced node still got a full session's share.
-Raising either needs no privilege. ROS-free. (What it does not cure: on this project's 2-core
-machine the visualizer's ticks still raise the loop's p99 latency with spare CPU, see
-the README's visualizer table; scheduling is not where that cost is.)
+Raising either needs no privilege. ROS-free. (It matters when both cores are busy; with a
+core to spare, what the visualizer cost the loop was rclpy's conversion of its messages, see
+rlg_nodes/cdr_template.py.)
 """
 
 from __future__ import annotations
