@@ -82,9 +82,9 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
         thrust = thrust_loop.thrust
         _thrust(t, s.vel.imag, c.ever, thrust_loop.contact_time, thrust_loop.gain,
                 thrust_loop.descent_rate, thrust_loop.mg, thrust_loop.release_s, thrust)
-        for _ in range(n_sub):
-            physics_step(h, lv.q_ref, servo.qd_ref, servo.tau_i, thrust, s, model, ground,
-                         terrain, wind, t_plant, ax)
+        physics_step(h, lv.q_ref, servo.qd_ref, servo.tau_i, thrust, s, model, ground,
+                     terrain, wind, t_plant, ax, n_sub)
+        for _ in range(n_sub):  # (as the steps add it: the same sum, to the last bit)
             t_plant += h
         t_end = t + dt
         if _track(t_end, s.roll, s.tau, c.ever, s.normal, m.touchdown_t, m.first_leg,
