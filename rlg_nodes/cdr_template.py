@@ -24,7 +24,7 @@ from rclpy.serialization import serialize_message
 #: (both far from anything a gear's message holds), one per changing field.
 _FLOAT_SENTINEL_BITS = 0x7FE5_A5A5_0000_0000
 _INT_SENTINEL = 0x5A5A_0000
-_TEXT_SENTINEL = "~"
+_TEXT_SENTINEL = "~^"  # one character per build
 
 
 class CdrTemplate:
@@ -33,28 +33,41 @@ class CdrTemplate:
     build sets `floats` (float64 fields), `ints` (int32 or uint32 fields, e.g. a stamp's sec
     and nanosec) and `text` (one string field, of `text_bytes` UTF-8 bytes) on the message,
     each value in exactly one field, and returns it; everything else must not depend on them.
-    fill(floats, ints, text) then gives the bytes serialize_message would give for that
-    message. Raises ValueError when a sentinel is not found exactly once (a value that is not
+    fill(floats, ints, text) then gives that message serialised (as serialize_message would,
+    but for the alignment padding, which CDR leaves as it finds it). Raises ValueError when
+    a sentinel is not found exactly once (a value that is not
     written as is, or a layout that depends on the values).
     """
 
     def __init__(self, build: Callable[[NDArray, NDArray, str], Any], n_floats: int,
                  n_ints: int = 0, text_bytes: int = 0) -> None:
-        floats = (np.uint64(_FLOAT_SENTINEL_BITS) + np.arange(n_floats, dtype=np.uint64)
-                  ).view(np.float64)
-        ints = _INT_SENTINEL + np.arange(n_ints, dtype=np.int64)
-        text = _TEXT_SENTINEL * text_bytes
-        data = serialize_message(build(floats, ints, text))
-        if data[:2] != b"\x00\x01":  # CDR, little endian (what the offsets below assume)
-            raise ValueError(f"encapsulation {data[:2].hex()}: expected little-endian CDR")
-        self._data = data
+        # Built twice, with two sets of sentinels: a field is where both sets put theirs. The
+        # alignment padding holds whatever the serialiser's buffer held before, which may be
+        # an earlier template's sentinels, but never one of this build's second set.
+        builds = []
+        for base in range(2):
+            floats = (np.uint64(_FLOAT_SENTINEL_BITS + (base << 24))
+                      + np.arange(n_floats, dtype=np.uint64)).view(np.float64)
+            ints = _INT_SENTINEL + (base << 20) + np.arange(n_ints, dtype=np.int64)
+            text = _TEXT_SENTINEL[base] * text_bytes
+            data = serialize_message(build(floats, ints, text))
+            if data[:2] != b"\x00\x01":  # CDR, little endian (what the offsets assume)
+                raise ValueError(f"encapsulation {data[:2].hex()}: expected little-endian CDR")
+            builds.append((data, [v.tobytes() for v in floats],
+                           [int(v).to_bytes(4, "little") for v in ints], text.encode()))
+        (a, fa, ia, ta), (b, fb, ib, tb) = builds
+        if len(a) != len(b):
+            raise ValueError("the serialised length depends on the values: expected a layout "
+                             "that does not")
+        self._data = a
         self.n_floats, self.n_ints, self.text_bytes = n_floats, n_ints, text_bytes
-        f_off = [_find_once(data, v.tobytes(), f"float {k}") for k, v in enumerate(floats)]
-        i_off = [_find_once(data, int(v).to_bytes(4, "little"), f"int {k}")
-                 for k, v in enumerate(ints)]
+        f_off = [_find_once(a, b, x, y, f"float {k}")
+                 for k, (x, y) in enumerate(zip(fa, fb, strict=True))]
+        i_off = [_find_once(a, b, x, y, f"int {k}")
+                 for k, (x, y) in enumerate(zip(ia, ib, strict=True))]
         self._f_idx = (np.array(f_off, dtype=np.intp)[:, None] + np.arange(8)).ravel()
         self._i_idx = (np.array(i_off, dtype=np.intp)[:, None] + np.arange(4)).ravel()
-        self._t_off = (_find_once(data, text.encode(), "text") if text_bytes else 0)
+        self._t_off = _find_once(a, b, ta, tb, "text") if text_bytes else 0
 
     def fill(self, floats: ArrayLike, ints: ArrayLike = (), text: str = "") -> bytes:
         """The serialised message with these values: floats (n_floats,), ints (n_ints,) and a
@@ -75,10 +88,15 @@ class CdrTemplate:
         return bytes(buf)
 
 
-def _find_once(data: bytes, pattern: bytes, what: str) -> int:
-    at = data.find(pattern)
-    if at < 0 or data.find(pattern, at + 1) >= 0:
-        raise ValueError(f"{what}: its sentinel is {'missing' if at < 0 else 'not unique'} in "
-                         "the serialised message (a value not written as given, or a layout "
-                         "that depends on the values)")
-    return at
+def _find_once(a: bytes, b: bytes, x: bytes, y: bytes, what: str) -> int:
+    """The one offset where `a` holds x and `b` holds y."""
+    found, at = [], a.find(x)
+    while at >= 0:
+        if b[at:at + len(y)] == y:
+            found.append(at)
+        at = a.find(x, at + 1)
+    if len(found) != 1:
+        raise ValueError(f"{what}: its sentinel is {'missing' if not found else 'not unique'} "
+                         "in the serialised message (a value not written as given, or a "
+                         "layout that depends on the values)")
+    return found[0]

@@ -1,4 +1,8 @@
-"""CdrTemplate: the bytes it fills in are the bytes rclpy would serialise, for any values."""
+"""CdrTemplate: the bytes it fills in decode to the message built with those values.
+
+(Not compared byte for byte with serialize_message: CDR's alignment padding is whatever was in
+rclpy's buffer, and differs between two serialisations of one message.)
+"""
 
 import numpy as np
 import pytest
@@ -26,7 +30,7 @@ def _markers(n_points: int):
     return build
 
 
-def test_filled_bytes_are_rclpys_serialisation_for_random_values():
+def test_filled_bytes_decode_to_the_built_message_for_random_values():
     rng = np.random.default_rng(7)
     build = _markers(5)
     template = CdrTemplate(build, 7 + 15, 4, len("roll +1.25 deg"))
@@ -37,8 +41,9 @@ def test_filled_bytes_are_rclpys_serialisation_for_random_values():
                          rng.integers(0, 2**31 - 1), rng.integers(0, 10**9)])
         text = f"roll {rng.uniform(-9, 9):+.2f} deg"
         data = template.fill(floats, ints, text)
-        assert data == serialize_message(build(floats, ints, text))
         back = deserialize_message(data, MarkerArray)
+        assert back == build(floats, ints, text)
+        assert len(data) == len(serialize_message(back))
         assert back.markers[0].pose.position.x == floats[0]
         assert back.markers[1].points[4].z == floats[21] and back.markers[1].text == text
         assert back.markers[1].header.stamp.nanosec == ints[3]
@@ -55,7 +60,8 @@ def test_a_transform_template_and_the_checks_of_fill():
         return msg
     template = CdrTemplate(build, 7, 2)
     values = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.38268343, 0.92387953])
-    assert template.fill(values, (12, 345)) == serialize_message(build(values, (12, 345), ""))
+    back = deserialize_message(template.fill(values, (12, 345)), TransformStamped)
+    assert back == build(values, (12, 345), "") and back.header.stamp.nanosec == 345
     with pytest.raises(ValueError, match="6 floats, 2 ints, 0 text bytes: expected 7, 2, 0"):
         template.fill(values[:6], (12, 345))
 
