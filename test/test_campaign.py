@@ -233,7 +233,9 @@ def test_a_dask_cluster_gives_the_same_landings_even_when_a_worker_dies(params, 
 
         result = run_campaign(campaign(params), client=client, progress=kill_one)
         assert killed and result.where.startswith("dask tcp://127.0.0.1:")
-        assert pids[0] not in client.run(os.getpid).values()  # it really died
+        # it really died (on_error: the scheduler may still list it, and the broadcast to a
+        # dead worker's address fails: a flaky-hunt run raised CommClosedError here)
+        assert pids[0] not in client.run(os.getpid, on_error="ignore").values()
     same_landings(result.data, reference.data)
     assert len(np.unique(result.data["index"])) == result.samples == 120
 
