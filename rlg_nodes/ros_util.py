@@ -12,6 +12,7 @@ command line, in a file and at run time.
 from __future__ import annotations
 
 import difflib
+import faulthandler
 import gc
 import math
 import os
@@ -302,6 +303,9 @@ def unknown_parameters(node: Node) -> str | None:
     return None
 
 
+#: The signal on which a node writes all its threads' stacks to stderr (run_node).
+DUMP_STACKS_SIGNAL = signal.SIGUSR1
+
 #: The environment variable that gives a launched node its launcher's process id.
 LAUNCHER_PID_ENV = "RLG_LAUNCHER_PID"
 
@@ -370,6 +374,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         log.fatal(f"cannot start: {'; '.join(problems)}")
         return 2
     stop = StopRequest().install()
+    # SIGUSR1 writes every thread's Python stack to stderr (the node's log under rlg
+    # launch), also while the main thread is stuck in C: stop_nodes asks for it before it
+    # SIGKILLs a node that did not stop, so the log says where it hung.
+    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
     if not exit_with_launcher():
         stop.requested = True  # the launcher is gone already: start nothing
     try:

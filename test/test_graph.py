@@ -261,5 +261,5 @@ def test_killing_the_plant_mid_landing_quiets_the_controller(domain, tmp_path):
         assert run_clock(math.inf, feed_imu=True, cond=lambda: len(seen["cmd"]) > n_cmd + 20)
     finally:
         client.close()
-        codes = stop_nodes(procs)
+        codes = stop_nodes(procs, grace_s=15.0)  # (as in the controller test above)
     assert codes["touchdown_detector"] == 0 and codes["level_controller"] == 0

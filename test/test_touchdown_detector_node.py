@@ -233,3 +233,30 @@ def test_executor_parameter(ros_env, tmp_path, executor):
     finally:
         client.close()
         assert stop(proc) == 0
+
+
+def test_a_running_node_writes_its_stacks_on_sigusr1_and_runs_on(ros_env, tmp_path):
+    """What stop_nodes asks of a node before it SIGKILLs it: every thread's Python stack in
+    the node's log (faulthandler, from run_node), and the node unharmed by the asking."""
+    import signal
+
+    from rlg_nodes.ros_util import DUMP_STACKS_SIGNAL
+
+    proc = start("rlg_nodes.touchdown_detector", ros_env, tmp_path, "touchdown_detector")
+    log = tmp_path / "touchdown_detector.log"
+    try:
+        deadline = time.monotonic() + DEADLINE_S
+        while "]: ready (" not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        assert DUMP_STACKS_SIGNAL == signal.SIGUSR1
+        proc.send_signal(DUMP_STACKS_SIGNAL)
+        while "most recent call first" not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        text = log.read_text()
+        assert "Current thread" in text and "spin_guarded" in text  # where the main one is
+        time.sleep(0.3)
+        assert proc.poll() is None  # it runs on
+    finally:
+        assert stop(proc) == 0

@@ -152,11 +152,19 @@ def _read_log(log_dir: Path, name: str) -> str:
 
 
 def stop_nodes(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> dict[str, int]:
-    """SIGINT every node, then SIGINT again, SIGTERM and SIGKILL for the ones still running."""
+    """SIGINT every node, then SIGINT again, SIGTERM and SIGKILL for the ones still running,
+    grace_s apart. Before the SIGKILL a node is asked for its threads' stacks (SIGUSR1,
+    ros_util.DUMP_STACKS_SIGNAL), which it writes to its log: where its stop hung."""
+    from rlg_nodes.ros_util import DUMP_STACKS_SIGNAL
+
     for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:
             break
+        if sig == signal.SIGKILL:
+            for proc in alive:
+                proc.send_signal(DUMP_STACKS_SIGNAL)
+            time.sleep(0.5)  # (the dump is written by a C handler: at once)
         for proc in alive:
             proc.send_signal(sig)
         deadline = time.monotonic() + grace_s
