@@ -83,12 +83,7 @@ from rlg_nodes.input_checks import Refusal, joint_index, unit_quaternion, within
 from rlg_nodes.level_controller import roll_from_quaternion
 from rlg_nodes.node_params import node_params
 from rlg_nodes.priority import lower_priority
-from rlg_nodes.ros_util import (
-    StartupError,
-    ThrottledLog,
-    declare_parameters,
-    run_node,
-)
+from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_sim.config import ConfigError
 from rlg_sim.params import load_params
 from rlg_sim.plant import JOINT_NAMES, LEGS
