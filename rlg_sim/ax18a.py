@@ -245,11 +245,14 @@ def servo_angle(q: float, offset: float, direction: float) -> float:  # pragma: 
 
 @njit(cache=True)
 def joint_drive(q: float, qd: float, goal: float, powered: bool, k: int, ax: AxSettings,
-                h: float) -> tuple[float, float, float]:  # pragma: no cover - compiled
+                h: float, slope_cw: float = 0.0,
+                slope_ccw: float = 0.0) -> tuple[float, float, float]:  # pragma: no cover
     """One joint's drive for a physics step of h [s], in the joint frame.
 
     q [rad], qd [rad/s]: the joint; goal [rad]: its goal (joint frame); powered: torque on
-    and not shut down; k: the joint's index (calibration). Returns (u, D, duty): the torque
+    and not shut down; k: the joint's index (calibration); slope_cw, slope_ccw [ticks]:
+    the compliance slopes when not ax's (a batch entry's own, AxServos.slope; 0: ax's).
+    Returns (u, D, duty): the torque
     tau = u - D qdd that the step integrates (the back-EMF and viscous damping implicit in
     qd, as the plant's servo solve takes them) and the signed duty (servo frame). The law
     reads the quantised present position, as the servo's own potentiometer.
@@ -260,7 +263,9 @@ def joint_drive(q: float, qd: float, goal: float, powered: bool, k: int, ax: AxS
     duty = 0.0
     if powered:
         duty = compliance_duty(float(target - present), ax.margin_cw, ax.margin_ccw,
-                               ax.slope_cw, ax.slope_ccw, ax.punch, ax.max_duty)
+                               slope_cw if slope_cw > 0.0 else ax.slope_cw,
+                               slope_ccw if slope_ccw > 0.0 else ax.slope_ccw, ax.punch,
+                               ax.max_duty)
     omega = d * qd
     damping = ax.emf_nm_s + ax.viscous_nm_s
     if not powered:
@@ -275,7 +280,8 @@ def joint_drive(q: float, qd: float, goal: float, powered: bool, k: int, ax: AxS
 class AxLoop(NamedTuple):
     """AxServos' state for the compiled loop: the goals the servos move toward [rad] (joint
     frame), the duties (servo frame), the time at the limit [s], shut down, the torque the
-    servos report through their registers [N m] (joint frame), (B, 2, 2) each; the settings.
+    servos report through their registers [N m] (joint frame), (B, 2, 2) each; the settings;
+    each entry's compliance slopes [ticks] (B, 2): cw, ccw.
     Only when the AX-18A model is on: with the PID the loop gets None (AxServos.loop_state)."""
 
     goal: NDArray
@@ -284,6 +290,7 @@ class AxLoop(NamedTuple):
     shutdown: NDArray
     effort: NDArray
     settings: AxSettings
+    slope: NDArray
 
 
 @njit(cache=True)
@@ -332,15 +339,31 @@ class AxServos:
     on=False: an idle instance for the PID model, which hands the compiled loop None.
     """
 
-    def __init__(self, settings: AxSettings, q0: NDArray, on: bool = True) -> None:
-        self.settings = settings
-        self.on = on
+    def __init__(self, settings: AxSettings, q0: NDArray, on: bool = True,
+                 slope: NDArray | None = None) -> None:
         shape = np.shape(q0)
+        #: each entry's compliance slopes [ticks] (B, 2), cw and ccw (default: settings')
+        self.slope = np.empty((shape[0], 2))
+        self.settings = settings
+        if slope is not None:
+            self.slope[...] = slope
+        self.on = on
         self.goal = np.array(q0, dtype=float)
         self.duty = np.zeros(shape)
         self.at_limit_s = np.zeros(shape)
         self.shutdown = np.zeros(shape, dtype=bool)
         self.effort = np.zeros(shape)
+
+    @property
+    def settings(self) -> AxSettings:
+        """The servos' registers and motor; setting them (as a bus writes registers) gives
+        every entry their compliance slopes."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings: AxSettings) -> None:
+        self._settings = settings
+        self.slope[:, 0], self.slope[:, 1] = settings.slope_cw, settings.slope_ccw
 
     def command(self, q_ref: NDArray, dt: float) -> None:
         """Before a control period's physics: the goals move toward q_ref [rad] (ax_goal)."""
@@ -365,4 +388,4 @@ class AxServos:
         if not self.on:
             return None
         return AxLoop(self.goal, self.duty, self.at_limit_s, self.shutdown, self.effort,
-                      self.settings)
+                      self.settings, self.slope)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from .ax18a import effective_slope
 from .config import LEVEL_LAWS
 from .params import Params
 
@@ -27,7 +28,10 @@ class Conditions:
     law: index into rlg_sim.config.LEVEL_LAWS; level_kp [m/rad], level_ki [m/(rad s)],
     rate_gain [m/(rad/s)], load_gain [m/(N m)] as the law uses them (zero for the plain PI),
     load_filter_s [s]; wind_force [N, +x], wind_moment [N m, clockwise], gust_force,
-    gust_moment (peaks of the (1 - cos) gust), gust_start [s], gust_duration [s].
+    gust_moment (peaks of the (1 - cos) gust), gust_start [s], gust_duration [s];
+    slope_cw, slope_ccw [ticks]: the AX-18A servos' compliance slopes as they act (the
+    effective step of the register, rlg_sim.ax18a.effective_slope), each entry's four
+    servos alike (used with servo.model ax18a only).
     """
 
     descent_rate: NDArray
@@ -47,6 +51,8 @@ class Conditions:
     gust_moment: NDArray
     gust_start: NDArray
     gust_duration: NDArray
+    slope_cw: NDArray
+    slope_ccw: NDArray
 
     @property
     def batch(self) -> int:
@@ -78,6 +84,8 @@ class Conditions:
             gust_moment=rep(w.gust_moment),
             gust_start=rep(w.gust_start),
             gust_duration=rep(w.gust_duration),
+            slope_cw=rep(effective_slope(params.servo.cw_compliance_slope)),
+            slope_ccw=rep(effective_slope(params.servo.ccw_compliance_slope)),
         )
 
     def set_law(self, index: NDArray | slice, law: str, params: Params) -> None:
@@ -114,5 +122,7 @@ class Conditions:
             raise ValueError("conditions: expected ground_k > 0 N/m and ground_b >= 0 N s/m")
         if np.any(self.gust_duration <= 0):
             raise ValueError("conditions.gust_duration: expected > 0 s")
+        if np.any(self.slope_cw <= 0) or np.any(self.slope_ccw <= 0):
+            raise ValueError("conditions.slope_cw, slope_ccw: expected > 0 ticks")
         if np.any(self.descent_rate < 0):
             raise ValueError("conditions.descent_rate: expected >= 0 m/s (positive down)")

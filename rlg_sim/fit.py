@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .ax18a import effective_slope
 from .batch_inputs import batch_inputs
 from .config import ConfigError
 from .param_table import MODEL
@@ -77,7 +78,18 @@ FITTABLE: dict[str, tuple[str, float]] = {
     "level_controller.ki_m_per_rad_s": ("factor", 3.0),
     "wind.force_n": ("span", 5.0),
     "wind.moment_nm": ("span", 0.5),
+    "servo.cw_compliance_slope": ("factor", 4.0),
+    "servo.ccw_compliance_slope": ("factor", 4.0),
 }
+
+#: The AX-18A's compliance slopes, fitted as the slope they act as [ticks] (the register's
+#: effective step, rlg_sim.ax18a.effective_slope), continuous between the steps so that
+#: the search can move through them, within the steps' range; written back to a parameter
+#: file as the register of the nearest step (file_value). Only with servo.model ax18a.
+#: Key -> Conditions field.
+SERVO_SLOPES = {"servo.cw_compliance_slope": "slope_cw",
+                "servo.ccw_compliance_slope": "slope_ccw"}
+SLOPE_RANGE_TICKS = (2.0, 128.0)
 
 #: Keys a recorded landing brings of its own when its run directory has its parameter file
 #: (the test's conditions: the slope and the descent rate it landed at), unless fitted.
@@ -154,6 +166,14 @@ def parse_keys(specs: Sequence[str], params: Params) -> list[FitKey]:
         d = by_key[key]
         x0 = float(value_of(params, key))
         kind, amount = FITTABLE[key]
+        t_lo, t_hi = d.lo, d.hi
+        if key in SERVO_SLOPES:
+            if params.servo.model != "ax18a":
+                raise FitError(f"{key!r}: the compliance slope changes a landing with "
+                               f"servo.model ax18a only (the file has "
+                               f"{params.servo.model!r})")
+            x0 = float(effective_slope(int(x0)))
+            t_lo, t_hi = SLOPE_RANGE_TICKS
         if bounds:
             try:
                 lo_s, hi_s = bounds.split(":")
@@ -167,11 +187,12 @@ def parse_keys(specs: Sequence[str], params: Params) -> list[FitKey]:
             lo, hi = x0 / amount, x0 * amount
         else:
             lo, hi = x0 - amount, x0 + amount
-        t_lo = d.lo if not d.lo_open else math.nextafter(d.lo, math.inf)
-        t_hi = d.hi if not d.hi_open else math.nextafter(d.hi, -math.inf)
+        t_lo = t_lo if not d.lo_open else math.nextafter(t_lo, math.inf)
+        t_hi = t_hi if not d.hi_open else math.nextafter(t_hi, -math.inf)
         if bounds and not (t_lo <= lo and hi <= t_hi):
-            raise FitError(f"{spec!r}: bounds outside the table's range [{d.lo:g}, {d.hi:g}] "
-                           f"of {key}")
+            shown = (f"the slopes' range [{t_lo:g}, {t_hi:g}] ticks" if key in SERVO_SLOPES
+                     else f"the table's range [{d.lo:g}, {d.hi:g}]")
+            raise FitError(f"{spec!r}: bounds outside {shown} of {key}")
         lo, hi = max(lo, t_lo), min(hi, t_hi)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise FitError(f"{spec!r}: expected finite bounds LO < HI")
@@ -179,6 +200,29 @@ def parse_keys(specs: Sequence[str], params: Params) -> list[FitKey]:
     if not out:
         raise FitError(f"no keys to fit; fittable keys: {fittable_list()}")
     return out
+
+
+def file_value(key: str, value: float) -> float | int:
+    """A fitted value as the parameter file holds it: a compliance slope [ticks] as the
+    register of the nearest step (in log2: 2, 4, ... 128); any other key unchanged."""
+    if key not in SERVO_SLOPES:
+        return value
+    lo, hi = SLOPE_RANGE_TICKS
+    return int(2 ** round(math.log2(min(max(value, lo), hi))))
+
+
+def model_inputs(params: Params, values: Mapping[str, float]) -> tuple[Params, Any]:
+    """The parameters and conditions (rlg_sim.conditions.Conditions, batch 1) one landing
+    of `values` (key -> value, fitted keys) runs with: the compliance slopes continuous in
+    the conditions, every other key in the parameters."""
+    from .conditions import Conditions
+
+    prm = params.with_overrides({k: v for k, v in values.items() if k not in SERVO_SLOPES})
+    cond = Conditions.from_params(prm, 1)
+    for key, name in SERVO_SLOPES.items():
+        if key in values:
+            getattr(cond, name)[:] = float(values[key])
+    return prm, cond
 
 
 def value_of(params: Params, key: str) -> float:
@@ -281,9 +325,13 @@ def simulate_batch(params: Params, values: Mapping[str, NDArray], *, until_s: fl
     if bad:  # parse_keys admits only FITTABLE
         raise FitError(f"{bad[0]!r}: cannot be fitted; fittable keys: {fittable_list()}")
     try:
-        terrain, cond = batch_inputs(params, values)
+        terrain, cond = batch_inputs(
+            params, {k: v for k, v in values.items() if k not in SERVO_SLOPES}, batch=b)
     except ValueError as exc:
         raise FitError(str(exc)) from None
+    for key, name in SERVO_SLOPES.items():
+        if key in values:
+            getattr(cond, name)[:] = np.asarray(values[key], dtype=float)
     stepper = LandingStepper(params, batch=b, terrain=terrain, conditions=cond)
     s, dt = stepper.plant.state, params.control_dt
     n_max = int(round(params.scenario.duration / dt))
@@ -374,9 +422,9 @@ class FitProblem:
         series = []
         for l_i, prm in enumerate(self.params):
             until = touchdown[l_i] + self.window[1] + 0.05
-            run = run_landing(prm.with_overrides(fitted), record=True,
-                              roll_sensor=sensor(len(series)),
-                              duration_s=min(until, prm.scenario.duration))
+            own, cond = model_inputs(prm, fitted)
+            run = run_landing(own, record=True, roll_sensor=sensor(len(series)),
+                              duration_s=min(until, prm.scenario.duration), conditions=cond)
             ser = run.series
             on = np.flatnonzero(ser["lc_active"][:, 0])
             td = float(ser["t"][on[0]]) if len(on) else np.inf

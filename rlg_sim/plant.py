@@ -251,7 +251,8 @@ class Plant:
             stall_torque_nm=sv.stall_torque_nm, no_load_speed_rad_s=sv.no_load_speed_rad_s,
             friction_nm=sv.friction_nm, viscous_nm_s=sv.viscous_nm_s,
             overload_s=sv.overload_s, alarm_shutdown=sv.alarm_shutdown, offset=offset,
-            direction=direction), self.state.q, on=sv.model == "ax18a")
+            direction=direction), self.state.q, on=sv.model == "ax18a",
+            slope=np.stack([self.conditions.slope_cw, self.conditions.slope_ccw], axis=1))
 
     # -- set-up -------------------------------------------------------------------------
     def posture_angles(self) -> NDArray:
@@ -392,11 +393,13 @@ def joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg):  # pragma: no cove
     w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
     if ax is not None:
         st = ax.settings
+        cw, ccw = ax.slope[i, 0], ax.slope[i, 1]
         u1, D1, ax.duty[i, leg, 0] = joint_drive(q1, w1, ax.goal[i, leg, 0],
-                                                 not ax.shutdown[i, leg, 0], 2 * leg, st, h)
+                                                 not ax.shutdown[i, leg, 0], 2 * leg, st, h,
+                                                 cw, ccw)
         u2, D2, ax.duty[i, leg, 1] = joint_drive(q2, w2, ax.goal[i, leg, 1],
                                                  not ax.shutdown[i, leg, 1], 2 * leg + 1, st,
-                                                 h)
+                                                 h, cw, ccw)
         return u1, u2, D1, D2, math.inf
     D = mo.kd * h + mo.kp * h * h
     u1 = mo.kp * (q_ref[i, leg, 0] - q1 - h * w1) + mo.kd * (qd_ref[i, leg, 0] - w1) + tau_i[

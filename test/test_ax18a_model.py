@@ -24,12 +24,14 @@ from rlg_sim.ax18a import (
     settings_from_registers,
     speed_register,
     torque_from_registers,
+    with_registers,
 )
 from rlg_sim.conditions import Conditions
 from rlg_sim.landing import run_landing
 
 STALL = STALL_TORQUE_NM  # 18 kgf cm at 12 V
 AX = load_params().with_overrides({"servo.model": "ax18a"})
+AX_SETTINGS = settings_from_registers()  # the factory registers
 
 
 def duty_at(error_ticks, **registers):
@@ -188,6 +190,32 @@ def test_a_stiffer_slope_levels_sooner(ax_landing):
         assert 0 <= summary["lc_trigger_s"] - summary["touchdown_s"] < 0.02  # none in flight
         assert joint_rms_speed(run) < 0.2  # rad/s over the last second
         assert np.abs(np.degrees(run.series["roll"][-1000:, 0])).max() < 0.5
+
+
+def test_each_entry_of_a_batch_lands_on_its_own_compliance_slopes():
+    """Conditions.slope_cw / slope_ccw (rlg fit varies them): a batch of three entries with
+    the slopes 16, 32 and 64 (cw and ccw apart in the last) lands as three runs of files
+    with those registers do, to the last digit, and a servo bus writing the registers
+    (AxServos.settings) gives every entry the written slopes."""
+    pairs = [(16, 16), (32, 32), (64, 8)]
+    cd = Conditions.from_params(AX, len(pairs))
+    cd.slope_cw[...], cd.slope_ccw[...] = np.array(pairs, dtype=float).T
+    batch = run_landing(AX, batch=len(pairs), conditions=cd, record=False, duration_s=2.0)
+    for i, (cw, ccw) in enumerate(pairs):
+        one = run_landing(AX.with_overrides({"servo.cw_compliance_slope": cw,
+                                             "servo.ccw_compliance_slope": ccw}),
+                          record=False, duration_s=2.0)
+        for name in ("max_abs_roll_rad", "peak_joint_torque_nm", "lc_trigger_s",
+                     "final_roll_rad", "leg_height_change_m"):
+            assert np.array_equal(batch.metrics[name][i], one.metrics[name][0]), (name, cw,
+                                                                                  ccw)
+    # the entries differ: the slopes act
+    assert len(set(batch.metrics["final_roll_rad"].tolist())) == len(pairs)
+    servos = AxServos(AX_SETTINGS, np.zeros((3, 2, 2)), slope=np.array(pairs, dtype=float))
+    assert servos.slope.tolist() == [list(map(float, p)) for p in pairs]
+    servos.settings = with_registers(AX_SETTINGS, {"cw_compliance_slope": 128,
+                                                   "ccw_compliance_slope": 4})
+    assert servos.slope.tolist() == [[128.0, 4.0]] * 3
 
 
 def test_touchdown_is_detected_at_descent_rates_from_0_1_to_1_m_s():

@@ -127,6 +127,53 @@ def test_fit_recovers_the_changed_values_from_a_graph_recording(data):
     assert doc["rms_after"]["roll_rad"] * 5 <= doc["rms_before"]["roll_rad"]
 
 
+SLOPES = ("servo.cw_compliance_slope", "servo.ccw_compliance_slope")
+
+
+@pytest.fixture(scope="module")
+def ax_graph(tmp_path_factory):
+    """One `rlg launch sim` landing with the AX-18A servo model and both compliance slope
+    registers at 64 (the factory's: 32), its bag cut to the prototype's topics, and the
+    package's file with the AX-18A model (the fit's start)."""
+    from conftest import _next_domain_id
+
+    root = tmp_path_factory.mktemp("fit_ax")
+    ax = set_values(default_config_path().read_text(), "/**", {"servo.model": "ax18a"},
+                    note="the prototype's servos")
+    start = root / "ax.yaml"
+    start.write_text(ax)
+    changed = root / "ax_changed.yaml"
+    changed.write_text(set_values(ax, "/**", dict.fromkeys(SLOPES, 64), note="changed"))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(_next_domain_id()), ROS_LOG_DIR=str(root / "roslog"))
+    graph = root / "graph"
+    res = rlg("launch", "sim", "--config", str(changed), "--out", str(graph), "--duration",
+              "2.6", "--json", "--log-dir", str(root / "logs"), env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return {"root": root, "start": start,
+            "bag": keep_topics(graph / "bag", root / "prototype_bag", PROTOTYPE_TOPICS)}
+
+
+def test_fit_recovers_the_ax18a_compliance_slopes_from_a_graph_recording(ax_graph):
+    """The slopes are fitted as the slope they act as [ticks], continuous between the
+    register's steps, and written back as the register of the nearest step."""
+    out = ax_graph["root"] / "fit"
+    res = rlg("fit", str(ax_graph["bag"]), "--config", str(ax_graph["start"]), "--params",
+              ",".join(SLOPES), "--json", "--maxiter", "8", "--imu-runs", "0", "--out",
+              str(out))
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    for key in SLOPES:
+        assert doc["initial"][key] == 32.0 and doc["identifiable"][key], key
+        assert abs(doc["fitted"][key] - 64.0) <= 0.10 * 64.0, (key, doc["fitted"])
+    assert doc["rms_after"]["roll_rad"] * 5 <= doc["rms_before"]["roll_rad"]
+    params = load_params(out / "calibrated.yaml")
+    assert (params.servo.cw_compliance_slope, params.servo.ccw_compliance_slope) == (64, 64)
+    # with the PID servo model the slopes change nothing: refused, naming why
+    res = rlg("fit", str(ax_graph["bag"]), "--params", SLOPES[0])
+    assert res.returncode == 2 and "servo.model ax18a only" in res.stderr, res.stderr
+
+
 GROUND = "ground.stiffness_n_m,ground.damping_n_s_m"
 
 

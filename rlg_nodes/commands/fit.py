@@ -136,11 +136,12 @@ def _model_trace(params, values: dict[str, float], landing, label: str):
     """Trace of the model's landing (rlg sim's recorded true-roll loop) with `values` and
     the landing's scenario, aligned at its detected touchdown; None if it never touches."""
     from rlg_sim.figures import trace_from_series
+    from rlg_sim.fit import model_inputs
     from rlg_sim.landing import run_landing
 
     own = {k: v for k, v in landing.scenario.items() if k not in values}
-    prm = params.with_overrides({**own, **values})
-    run = run_landing(prm, record=True)
+    prm, cond = model_inputs(params, {**own, **values})
+    run = run_landing(prm, record=True, conditions=cond)
     # aligned as a run's landing.csv is (rlg_nodes.bags.runs.read_run_csv)
     on = run.series["lc_active"][:, 0].nonzero()[0]
     if not len(on):
@@ -160,6 +161,7 @@ def _write_out(out: Path, result, params, config: Path, landings, traces, data_n
     Figures 5-7 per landing (recorded, model before, model after)."""
     from rlg_sim.config_edit import set_values
     from rlg_sim.figures import TIME_FROM_TOUCHDOWN, write_figures
+    from rlg_sim.fit import file_value
     from rlg_sim.param_table import MODEL
     from rlg_sim.params import load_params
 
@@ -170,7 +172,10 @@ def _write_out(out: Path, result, params, config: Path, landings, traces, data_n
     note = f"fitted by rlg fit from {', '.join(data_names)}"
     by_section: dict[str, dict[str, float]] = {}
     for key, value in fitted.items():
-        by_section.setdefault(section_of[key], {})[key] = float(f"{value:.6g}")
+        # (a compliance slope goes in as the register of its nearest step)
+        held = file_value(key, value)
+        by_section.setdefault(section_of[key], {})[key] = (
+            held if isinstance(held, int) else float(f"{held:.6g}"))
     for section, values in by_section.items():
         text = set_values(text, section, values, note=note)
     cal = out / "calibrated.yaml"
