@@ -219,10 +219,16 @@ def model_inputs(params: Params, values: Mapping[str, float]) -> tuple[Params, A
 
     prm = params.with_overrides({k: v for k, v in values.items() if k not in SERVO_SLOPES})
     cond = Conditions.from_params(prm, 1)
+    set_slopes(cond, values)
+    return prm, cond
+
+
+def set_slopes(cond: Any, values: Mapping[str, Any]) -> None:
+    """The compliance slopes of `values` [ticks] (per entry, (B,), or one for all) into
+    Conditions `cond`, continuous, in place; the other keys are not looked at."""
     for key, name in SERVO_SLOPES.items():
         if key in values:
-            getattr(cond, name)[:] = float(values[key])
-    return prm, cond
+            getattr(cond, name)[:] = np.asarray(values[key], dtype=float)
 
 
 def value_of(params: Params, key: str) -> float:
@@ -329,9 +335,7 @@ def simulate_batch(params: Params, values: Mapping[str, NDArray], *, until_s: fl
             params, {k: v for k, v in values.items() if k not in SERVO_SLOPES}, batch=b)
     except ValueError as exc:
         raise FitError(str(exc)) from None
-    for key, name in SERVO_SLOPES.items():
-        if key in values:
-            getattr(cond, name)[:] = np.asarray(values[key], dtype=float)
+    set_slopes(cond, values)
     stepper = LandingStepper(params, batch=b, terrain=terrain, conditions=cond)
     s, dt = stepper.plant.state, params.control_dt
     n_max = int(round(params.scenario.duration / dt))
