@@ -245,13 +245,13 @@ def servo_angle(q: float, offset: float, direction: float) -> float:  # pragma: 
 
 @njit(cache=True)
 def joint_drive(q: float, qd: float, goal: float, powered: bool, k: int, ax: AxSettings,
-                h: float, slope_cw: float = 0.0,
-                slope_ccw: float = 0.0) -> tuple[float, float, float]:  # pragma: no cover
+                h: float, slope_cw: float,
+                slope_ccw: float) -> tuple[float, float, float]:  # pragma: no cover
     """One joint's drive for a physics step of h [s], in the joint frame.
 
     q [rad], qd [rad/s]: the joint; goal [rad]: its goal (joint frame); powered: torque on
     and not shut down; k: the joint's index (calibration); slope_cw, slope_ccw [ticks]:
-    the compliance slopes when not ax's (a batch entry's own, AxServos.slope; 0: ax's).
+    the compliance slopes it acts with (ax's, or a batch entry's own: AxServos.slope).
     Returns (u, D, duty): the torque
     tau = u - D qdd that the step integrates (the back-EMF and viscous damping implicit in
     qd, as the plant's servo solve takes them) and the signed duty (servo frame). The law
@@ -263,9 +263,7 @@ def joint_drive(q: float, qd: float, goal: float, powered: bool, k: int, ax: AxS
     duty = 0.0
     if powered:
         duty = compliance_duty(float(target - present), ax.margin_cw, ax.margin_ccw,
-                               slope_cw if slope_cw > 0.0 else ax.slope_cw,
-                               slope_ccw if slope_ccw > 0.0 else ax.slope_ccw, ax.punch,
-                               ax.max_duty)
+                               slope_cw, slope_ccw, ax.punch, ax.max_duty)
     omega = d * qd
     damping = ax.emf_nm_s + ax.viscous_nm_s
     if not powered:

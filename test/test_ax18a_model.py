@@ -62,7 +62,8 @@ def test_standstill_torque_against_position_error(margin, slope, punch):
         assert mid == pytest.approx(p + (full - p) / 2)
     # a joint standing still holds with the duty times the stall torque (direction +1)
     goal = (margin + span) * RAD_PER_TICK + 1e-6
-    u, damping, duty = joint_drive(0.0, 0.0, goal, True, 0, ax, 5e-4)
+    u, damping, duty = joint_drive(0.0, 0.0, goal, True, 0, ax, 5e-4, ax.slope_cw,
+                                   ax.slope_ccw)
     assert duty == pytest.approx(full) and u == pytest.approx(STALL * full)
     assert damping == pytest.approx(5e-4 * STALL / NO_LOAD_SPEED_RAD_S)
 
@@ -135,7 +136,8 @@ def test_overload_shuts_the_servo_down_only_when_alarm_shutdown_says_so():
         assert bool(servos.shutdown[0, 0, 0]) is expect
         assert not servos.shutdown[0, 0, 1]
         # a shut-down servo gives no duty, only what the open motor's friction does
-        _, _, duty = joint_drive(0.0, 0.0, 1.0, not servos.shutdown[0, 0, 0], 0, ax, 5e-4)
+        _, _, duty = joint_drive(0.0, 0.0, 1.0, not servos.shutdown[0, 0, 0], 0, ax, 5e-4,
+                                 ax.slope_cw, ax.slope_ccw)
         assert (duty == 0.0) is expect
 
 

@@ -504,7 +504,8 @@ class Ax18Servo:
             self._ax_goal += goal - self._ax_goal if math.isinf(step) else min(
                 max(goal - self._ax_goal, -step), step)
             u, damping, duty = joint_drive(self.position_rad, self.velocity_rad_s,
-                                           self._ax_goal, powered, 0, ax, h)
+                                           self._ax_goal, powered, 0, ax, h, ax.slope_cw,
+                                           ax.slope_ccw)
             acc = (u + self.external_torque_nm) / (m.load_inertia_kg_m2 + damping)
             self.motor_torque_nm = u - damping * acc
             self.velocity_rad_s += h * acc
