@@ -126,6 +126,11 @@ GROUND_POINTS = 21
 #: Roll lines: half length [m] and how far in front of the base (+x) they are drawn.
 ROLL_LINE_HALF_M = 0.08
 ROLL_LINE_AHEAD_M = BASE_DEPTH_M
+#: Each marker's slot in GearVisualizer._all_markers, the index a tick's layout names it by
+#: (the ground strips, contact arrows and roll lines take two slots each, left/estimated
+#: first).
+BASE_SLOT, LINKS_SLOT, JOINTS_SLOT, FEET_SLOT = 0, 1, 2, 3
+GROUND_SLOT, CONTACT_SLOT, ROLL_LINE_SLOT, TEXT_SLOT = 4, 6, 8, 10
 
 
 def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
@@ -326,9 +331,10 @@ class GearVisualizer(Node):
                                                     _color(0.1, 0.7, 0.2)))]
         self.m_text = marker("roll", Marker.TEXT_VIEW_FACING, _color(1.0, 1.0, 1.0),
                              (0.0, 0.0, 0.02))
-        #: by the index _marker_frame's layout gives them
+        #: in their slots (BASE_SLOT ... TEXT_SLOT)
         self._all_markers = [self.m_base, self.m_links, self.m_joints, self.m_feet,
                              *self.m_ground, *self.m_contact, *self.m_roll_lines, self.m_text]
+        assert self._all_markers.index(self.m_text) == TEXT_SLOT
         self._transform_templates = [self._transform_template(k)
                                      for k in range(len(self._transforms))]
         #: {layout: CdrTemplate}: one per combination of markers and text length met
@@ -382,8 +388,10 @@ class GearVisualizer(Node):
         text's position); text: the roll label. marker_array(layout, floats, ...) builds them."""
         fig = figure(poses)
         pos, rot = poses["base_link"]
-        entries: list[tuple[int, str, np.ndarray]] = [(0, "pose", np.concatenate((pos, rot)))]
-        for i, points in ((1, fig.links), (2, fig.joints), (3, fig.feet)):
+        entries: list[tuple[int, str, np.ndarray]] = [
+            (BASE_SLOT, "pose", np.concatenate((pos, rot)))]
+        for i, points in ((LINKS_SLOT, fig.links), (JOINTS_SLOT, fig.joints),
+                          (FEET_SLOT, fig.feet)):
             entries.append((i, "points", points))
         t = stamp.sec + 1e-9 * stamp.nanosec
         feet_x = fig.feet_planar[:, 0]
@@ -393,13 +401,13 @@ class GearVisualizer(Node):
         else:  # the prototype: the plane its lowest foot was put on
             ground = np.zeros((2, GROUND_POINTS, 3))
             ground[..., 1] = -(feet_x[:, None] + np.linspace(-half, half, GROUND_POINTS))
-        entries += [(4 + k, "points", line) for k, line in enumerate(ground)]
+        entries += [(GROUND_SLOT + k, "points", line) for k, line in enumerate(ground)]
         actions = []
         if all(c is not None for c in self.contact):
             friction, normal = zip(*self.contact, strict=True)
             forces = contact_forces(self.terrain, fig.feet_planar, t, friction, normal)
             for k, (foot, force, fn) in enumerate(zip(fig.feet, forces, normal, strict=True)):
-                entries.append((6 + k, "points", np.stack(
+                entries.append((CONTACT_SLOT + k, "points", np.stack(
                     [foot, foot + self.p["force_scale_m_per_n"] * force])))
                 actions.append(Marker.ADD if fn > 0.0 else Marker.DELETE)
         ahead = fig.centre + np.array([ROLL_LINE_AHEAD_M, 0.0, 0.0])
@@ -408,9 +416,10 @@ class GearVisualizer(Node):
                                               ("estimated", "true"), strict=True)):
             if value is None:
                 continue
-            entries.append((8 + k, "points", roll_line(ahead, value, ROLL_LINE_HALF_M)))
+            entries.append((ROLL_LINE_SLOT + k, "points",
+                            roll_line(ahead, value, ROLL_LINE_HALF_M)))
             words.append(f"{name} {math.degrees(value):+.2f} deg")
-        entries.append((10, "position", fig.centre + np.array([0.0, 0.0, 0.1])))
+        entries.append((TEXT_SLOT, "position", fig.centre + np.array([0.0, 0.0, 0.1])))
         text = "roll: " + (", ".join(words) if words else "no imu/data")
         layout = (tuple((i, kind, v.size) for i, kind, v in entries), tuple(actions))
         return layout, np.concatenate([np.ravel(v) for _, _, v in entries]), text
