@@ -13,8 +13,10 @@ would cost about 0.3 ms of Python per sample and per entry; its estimate errs 0.
 RMS on the paper's landing, far below the residuals a fit works on). The fitted keys must
 therefore be ones a batch can vary entry by entry (rlg_sim.conditions and the per-entry
 terrain). Each entry is sampled every `sample_periods` control periods and aligned at its
-own detected touchdown (the end of the period in which the level controller switched on,
-as a run's landing.csv marks it), then interpolated onto the recorded samples.
+touchdown as the recording's detector would find it (model_touchdown: the instant of its
+first contact plus the mean delay of a detector sampling as the recording does), then
+interpolated onto the recorded samples. The alignment's own error (the recording's unknown
+sampling phase, about its sample interval / sqrt(12)) is part of the uncertainty.
 
 Cost: per signal, the residual (simulated minus recorded) divided by that signal's noise
 scale (:func:`noise_scales`: the recorded signal's own sample-to-sample noise in flight,
@@ -35,7 +37,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -46,7 +48,9 @@ from .batch_inputs import batch_inputs
 from .config import ConfigError
 from .param_table import MODEL
 from .params import Params
+from .plant import Plant
 from .stepper import LandingStepper
+from .touchdown import detector_signals, expected_decision_delay
 
 #: The signals the cost compares, with their units: the IMU's roll, the four joint
 #: positions and the four reported efforts (joint_states), in rlg_sim.plant.JOINT_NAMES order.
@@ -121,6 +125,11 @@ class RecordedLanding:
     effort: NDArray
     scenario: dict[str, float] = field(default_factory=dict)
     note: str = ""
+
+    @property
+    def sample_interval_s(self) -> float:
+        """The median time [s] between its samples (its detector's sample interval)."""
+        return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0
 
     def signals(self) -> dict[str, NDArray]:
         """Each SIGNALS entry as (n, channels)."""
@@ -322,10 +331,13 @@ class SimulatedBatch:
 
 
 def simulate_batch(params: Params, values: Mapping[str, NDArray], *, until_s: float,
-                   sample_periods: int = 1) -> SimulatedBatch:
+                   sample_periods: int = 1, interval_s: NDArray | float = 0.0
+                   ) -> SimulatedBatch:
     """Run B landings of `params`, entry b with values[key][b] for each key (B,), on the
     true roll, sampled every `sample_periods` control periods, until every entry is
-    `until_s` s past its detected touchdown (or the scenario's duration ends)."""
+    `until_s` s past its detected touchdown (or the scenario's duration ends); each
+    entry's touchdown as a recording sampled every interval_s [s] ((B,) or one for all)
+    finds it (model_touchdown)."""
     b = len(next(iter(values.values())))
     bad = [k for k in values if k not in FITTABLE]
     if bad:  # parse_keys admits only FITTABLE
@@ -340,21 +352,94 @@ def simulate_batch(params: Params, values: Mapping[str, NDArray], *, until_s: fl
     s, dt = stepper.plant.state, params.control_dt
     n_max = int(round(params.scenario.duration / dt))
     every = max(int(sample_periods), 1)
-    t, roll, q, effort = [0.0], [s.roll.copy()], [s.q.reshape(b, 4).copy()], [
-        stepper.effort.reshape(b, 4).copy()]
+    names = ("roll", "q", "effort", "base", "normal")
+
+    def row() -> tuple[NDArray, ...]:
+        return (s.roll.copy(), s.q.reshape(b, 4).copy(), stepper.effort.reshape(b, 4).copy(),
+                s.pos.copy(), s.normal.copy())
+
+    t, rows = [0.0], [row()]
     trigger = stepper.metrics.lc_trigger_t
     while stepper.k < n_max:
         stepper.run(min(every, n_max - stepper.k))
         t.append(stepper.t)
-        roll.append(s.roll.copy())
-        q.append(s.q.reshape(b, 4).copy())
-        effort.append(stepper.effort.reshape(b, 4).copy())
+        rows.append(row())
         if np.all(np.isfinite(trigger)) and stepper.t > trigger.max() + dt + until_s:
             break
-    # The detected touchdown as a run's landing.csv marks it: the end of the first period
-    # with the level controller on (rlg_nodes.bags.runs.read_run_csv).
-    return SimulatedBatch(np.asarray(t), np.asarray(roll), np.asarray(q), np.asarray(effort),
-                          trigger + dt)
+    columns = zip(*rows, strict=True)
+    series = {"t": np.asarray(t), **{n: np.asarray(a)
+                                     for n, a in zip(names, columns, strict=True)}}
+    return SimulatedBatch(series["t"], series["roll"], series["q"], series["effort"],
+                          model_touchdown(stepper.plant, series, interval_s))
+
+
+def first_contact(plant: Any, series: Mapping[str, NDArray], first: NDArray) -> NDArray:
+    """The instant [s] each entry's first foot reached the ground (B,): the lowest foot's
+    clearance above the terrain, linear between the last row in the air and the next,
+    found within 3 rows before `first` (B,) int, the first row with a normal force.
+    series: "t" (n,), "q" (n, B, 4), "base" (n, B) complex, "roll" (n, B) the true roll,
+    as run_landing's or simulate_batch's; plant: the batch's Plant (geometry, terrain)."""
+    t = series["t"]
+    b = len(first)
+    idx = np.arange(b)
+
+    def clearance(k: NDArray) -> NDArray:
+        zero = np.zeros(b)
+        state = plant.state._replace(
+            q=np.ascontiguousarray(series["q"][k, idx].reshape(b, 2, 2)),
+            qd=np.zeros((b, 2, 2)), pos=series["base"][k, idx].astype(complex),
+            vel=zero.astype(complex), roll=series["roll"][k, idx].astype(float),
+            roll_rate=zero)
+        feet = plant.kinematics(state)[0]
+        return (feet.imag - plant.terrain.height(feet.real, float(np.median(t[k])))).min(axis=1)
+
+    # The normal force of a row is its last physics step's, computed before that step
+    # moved the foot: the foot is below the ground a row or two before it; look back.
+    back = 3
+    rows = np.maximum(first[None, :] + np.arange(-back, 1)[:, None], 0)  # (back + 1, B)
+    cl = np.array([clearance(k) for k in rows])
+    above = cl > 0
+    # the last row in the air before the first one on the ground
+    j = np.where(above[:-1] & ~above[1:], np.arange(back)[:, None], -1).max(axis=0)
+    j = np.maximum(j, 0)
+    c0, c1 = cl[j, idx], cl[j + 1, idx]
+    t0, t1 = t[rows[j, idx]], t[rows[j + 1, idx]]
+    frac = np.clip(c0 / np.where(c0 - c1 > 0, c0 - c1, np.inf), 0.0, 1.0)
+    return t0 + frac * (t1 - t0)
+
+
+def model_touchdown(plant: Any, series: Mapping[str, NDArray],
+                    interval_s: NDArray | float) -> NDArray:
+    """Each entry's touchdown [s] (B,) as the touchdown detector finds it on a recording
+    sampled every interval_s [s] ((B,) or one for all; 0: every row), on average over that
+    recording's sampling phase; inf where no foot touches.
+
+    The model's efforts change once per control period, so its own detector decides on
+    the period grid, 1 ms steps that a landing's impact moves through while the fitted
+    values move smoothly (a saw-tooth in the cost). Here the time is the instant of the
+    first contact (first_contact) plus half a row (the rows' mean lag behind it) plus the
+    mean delay from the contact's row to the recorded detector's decision
+    (rlg_sim.touchdown.expected_decision_delay, on the model's own detector signal and
+    debounce): continuous in the fitted values. series: as first_contact's, plus "normal"
+    (n, B, 2) and "effort" (n, B, 4).
+    """
+    t = series["t"]
+    touching = (series["normal"] > 0).any(axis=2)  # (n, B)
+    has = touching.any(axis=0)
+    first = np.argmax(touching, axis=0)
+    b = len(first)
+    row_s = float(t[1] - t[0]) if len(t) > 1 else plant.params.control_dt
+    det = plant.params.touchdown
+    _, signal = detector_signals(t, series["effort"], det, rows=int(first.max()) + 200)
+    every = np.maximum(np.rint(np.broadcast_to(interval_s, (b,)) / row_s), 1).astype(int)
+    delay = np.zeros(b)
+    for e in np.unique(every):
+        sel = every == e
+        samples = math.ceil(det.debounce_s / (e * row_s) - 1e-9)
+        delay[sel] = expected_decision_delay(signal[:, sel], first[sel], int(e), samples,
+                                             det.threshold)
+    out = first_contact(plant, series, first) + 0.5 * row_s + delay * row_s
+    return np.where(has, out, np.inf)
 
 
 @dataclass
@@ -404,8 +489,10 @@ class FitProblem:
                     fitted[key] = np.full(p, float(value_of(prm, key)))
             for key, v in fitted.items():
                 values.setdefault(key, []).append(v)
+        interval = np.repeat([lnd.sample_interval_s for lnd in self.landings], p)
         return simulate_batch(self.params[0], {k: np.concatenate(v) for k, v in values.items()},
-                              until_s=self.window[1], sample_periods=self.sample_periods)
+                              until_s=self.window[1], sample_periods=self.sample_periods,
+                              interval_s=interval)
 
     def residuals(self, X: NDArray) -> NDArray:
         """Scaled residuals of every candidate of X (P, K): (P, M), M over landings,
@@ -430,11 +517,11 @@ class FitProblem:
             run = run_landing(own, record=True, roll_sensor=sensor(len(series)),
                               duration_s=min(until, prm.scenario.duration), conditions=cond)
             ser = run.series
-            on = np.flatnonzero(ser["lc_active"][:, 0])
-            td = float(ser["t"][on[0]]) if len(on) else np.inf
+            td = model_touchdown(Plant(own, conditions=cond), ser,
+                                 self.landings[l_i].sample_interval_s)
             # the model's roll as its IMU measured it, like the recording's
             series.append(SimulatedBatch(ser["t"], ser["roll_measured"], ser["q"], ser["effort"],
-                                         np.array([td])))
+                                         td))
         return np.concatenate([self.residuals_of(b, 1, only=l_i)[0]
                                for l_i, b in enumerate(series)])
 
@@ -455,6 +542,21 @@ class FitProblem:
                 r = np.nan_to_num(r, nan=NO_TOUCHDOWN_RESIDUAL)
                 parts.append(r.transpose(0, 2, 1).reshape(p, -1))
         return np.concatenate(parts, axis=1)
+
+    def alignment_sensitivity(self, x: NDArray, step_s: float = 5e-4) -> NDArray:
+        """d residuals / d (landing l's touchdown) [per s] at candidate x: (L, M), row l
+        zero outside landing l's blocks; central differences of step_s [s] on one
+        simulated batch (the model's series moved against the recorded samples)."""
+        batch = self.simulate(np.atleast_2d(x))
+        rows = []
+        for l_i in range(len(self.landings)):
+            moved = []
+            for sign in (1.0, -1.0):
+                td = batch.touchdown.copy()
+                td[l_i] += sign * step_s
+                moved.append(self.residuals_of(replace(batch, touchdown=td), 1)[0])
+            rows.append((moved[0] - moved[1]) / (2.0 * step_s))
+        return np.array(rows)
 
     def block_sizes(self) -> list[int]:
         """Lengths of the residual vector's blocks, one per landing, signal and channel (a
@@ -658,6 +760,15 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
     span = problem.hi - problem.lo
     sigma, ok = uncertainty_from_jacobian(J, r, span, problem.block_sizes())
     x_fit = problem.to_x(z_fit)
+    # Each recording's touchdown is found on its own samples, at an unknown phase of their
+    # interval T against the contact: an alignment error of about T / sqrt(12) (uniform),
+    # which moves the optimum by -J^+ (d r / d alignment) times that.
+    align = problem.alignment_sensitivity(x_fit)
+    for l_i, lnd in enumerate(landings):
+        shift = np.linalg.lstsq(J, -align[l_i], rcond=None)[0] * span
+        sigma = np.sqrt(sigma ** 2 + (shift * lnd.sample_interval_s / math.sqrt(12.0)) ** 2)
+    ok &= sigma <= 0.5 * span
+    sigma = np.where(ok, sigma, np.inf)
     if imu_sensor is not None:
         if progress is not None:
             progress(0.95, "IMU chain")

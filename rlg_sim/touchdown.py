@@ -129,13 +129,68 @@ def first_touchdown(t: NDArray, effort: NDArray, params: TouchdownParams,
     joint_states. None if it never does. A recording's own `touchdown` message is timed by
     when it arrived; this is the sample the decision was made on, whatever the delay."""
     t = np.asarray(t, dtype=float)
-    e = np.asarray(effort, dtype=float).reshape(len(t), 2, 2)
     if len(t) < 2:
         return None
-    detector = TouchdownDetector(params, 1, joints, baseline_tau_s)
-    for k in range(len(t)):
-        dt = t[k] - t[k - 1] if k else t[1] - t[0]
-        detector.update(e[k][None], max(float(dt), 0.0))
-        if detector.touchdown[0]:
-            return float(t[k])
-    return None
+    decided, _ = detector_signals(t, np.asarray(effort, dtype=float).reshape(len(t), 1, 2, 2),
+                                  params, joints, baseline_tau_s)
+    return float(decided[0]) if np.isfinite(decided[0]) else None
+
+
+def detector_signals(t: NDArray, effort: NDArray, params: TouchdownParams,
+                     joints: tuple[int, ...] = (0, 1), baseline_tau_s: float = 0.2,
+                     rows: int | None = None) -> tuple[NDArray, NDArray]:
+    """The detector run over the sampled efforts of a batch: each entry's touchdown [s]
+    (B,) as decided (the time of the sample it was declared on; inf: never), and the
+    signal [N m] (n, B, 2) it compared with its threshold at every sample (each leg's
+    largest departure from its in-flight baseline).
+
+    t (n,) the samples' times [s], each sample fed with the time since the previous one;
+    effort [N m] (n, B, 4) in JOINT_NAMES order or (n, B, 2, 2); rows: only the first that
+    many samples (the rest of the signal is 0).
+    """
+    t = np.asarray(t, dtype=float)
+    n = len(t)
+    e = np.asarray(effort, dtype=float).reshape(n, -1, 2, 2)
+    b = e.shape[1]
+    decided = np.full(b, np.inf)
+    signal = np.zeros((n, b, 2))
+    detector = TouchdownDetector(params, b, joints, baseline_tau_s)
+    for k in range(min(n, n if rows is None else rows)):
+        dt = t[k] - t[k - 1] if k else (t[1] - t[0] if n > 1 else 0.0)
+        detector.update(e[k], max(float(dt), 0.0))
+        signal[k] = detector.signal
+        decided[detector.touchdown & ~np.isfinite(decided)] = t[k]
+    return decided, signal
+
+
+def expected_decision_delay(signal: NDArray, first: NDArray, every: int, samples: int,
+                            threshold: float) -> NDArray:
+    """How many rows after row `first` a detector that sees only every `every`-th row
+    declares touchdown, on average over which rows it sees (its sampling phase): (B,).
+
+    signal (n, B, 2): the detector's signal per row (detector_signals); first (B,) int: the
+    row from which on it is looked at (the first after the contact); the detector declares
+    where a leg's signal has been above `threshold` for `samples` of its samples in a row
+    (its debounce). Entries that never declare within the rows get inf. This is how a
+    model sampled at 1 kHz tells when a recording sampled every `every` periods (200 Hz:
+    5) would have found the same touchdown: its sampling phase against the contact is
+    unknown, so the mean over every phase.
+    """
+    n, b, _ = signal.shape
+    every, samples = max(int(every), 1), max(int(samples), 1)
+    total = np.zeros(b)
+    for phase in range(every):
+        rows = first[:, None] + phase + every * np.arange(max((n - first.min()) // every, 1))
+        inside = rows < n
+        above = signal[np.minimum(rows, n - 1), np.arange(b)[:, None]] > threshold  # (B,m,2)
+        above &= inside[..., None]
+        run = np.zeros((b, 2), dtype=int)
+        found = np.full(b, np.inf)
+        for m in range(rows.shape[1]):
+            run = np.where(above[:, m], run + 1, 0)
+            hit = (run >= samples).any(axis=1) & ~np.isfinite(found)
+            found[hit] = phase + every * m
+            if np.isfinite(found).all():
+                break
+        total += found
+    return total / every

@@ -328,3 +328,43 @@ def test_touchdown_is_found_again_on_the_recorded_efforts():
     assert first_touchdown(t, knee, td, (0, 1)) is not None
     assert first_touchdown(t, knee, td, (0,)) is None
     assert first_touchdown(t, rng.normal(0.0, 0.005, (400, 4)), td) is None
+
+
+def test_a_sampled_detectors_mean_decision_delay_over_its_phases():
+    """expected_decision_delay: a signal above the threshold from row 10 on is declared
+    by a detector seeing every 5th row (200 Hz on 1 kHz rows) 0-4 rows later, 2 on
+    average; one row later when the first row after contact is still below; with every
+    row seen and a debounce of 5 samples, 4 rows after; never: inf."""
+    from rlg_sim.touchdown import expected_decision_delay
+
+    sig = np.zeros((60, 3, 2))
+    sig[10:, 0, 0] = 1.0
+    sig[11:, 1, 1] = 1.0
+    sig[10, 1, 1] = 0.2  # below the threshold of 0.25
+    first = np.array([10, 10, 10])
+    got = expected_decision_delay(sig, first, 5, 1, 0.25)
+    assert got[:2].tolist() == [2.0, 3.0] and np.isinf(got[2])
+    assert expected_decision_delay(sig, first, 1, 5, 0.25)[:2].tolist() == [4.0, 5.0]
+
+
+def test_the_models_touchdown_moves_with_the_impact_without_period_steps():
+    """The model's efforts change once per 1 ms period, so its own detector's decision
+    moves in 1 ms steps as the descent rate moves the impact: the fit aligns each candidate
+    at its first contact instead (interpolated between periods) plus the mean delay of the
+    recording's detector. Over descent rates 1e-4 m/s apart (the impact about 0.25 ms),
+    that touchdown moves by even amounts, and sits 2-3 ms after the contact for 200 Hz
+    recordings (half a period plus the mean wait for a 5 ms sample)."""
+    from rlg_sim.fit import simulate_batch
+
+    params = load_params()
+    rates = 0.58 + 1e-4 * np.arange(12)
+    batch = simulate_batch(params, {"scenario.descent_rate_m_s": rates}, until_s=0.05,
+                           interval_s=0.005)
+    steps = np.diff(batch.touchdown)
+    assert np.all(steps < 0), steps  # faster: earlier
+    assert np.ptp(steps) < 0.2 * abs(np.mean(steps)), steps  # no 1 ms jumps
+    one_khz = simulate_batch(params, {"scenario.descent_rate_m_s": rates}, until_s=0.05,
+                             interval_s=0.001)
+    # every row seen, the debounce's 5 samples: 4 rows more than the first above, less
+    # the mean wait for a 5 ms sample (2 rows)
+    assert one_khz.touchdown - batch.touchdown == pytest.approx(np.full(12, 0.002), abs=1e-9)

@@ -90,9 +90,10 @@ def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
     ones); a run directory of `rlg sim --out`: its measured roll (roll_measured_rad), joint
     positions and reported efforts, and its scenario from its params.yaml. BagError when it
     has no detected touchdown. detector: (TouchdownParams, watched joints, baseline time
-    constant [s]) to find a bag's touchdown again on its recorded efforts
-    (rlg_sim.touchdown.first_touchdown): the `touchdown` message is timed by when it reached
-    the recorder, which a loaded machine delays; the sample the detector decided on is not.
+    constant [s]) to find the touchdown again on the recorded efforts
+    (rlg_sim.touchdown.first_touchdown), as the fit's model finds its own: a bag's
+    `touchdown` message is timed by when it reached the recorder, which a loaded machine
+    delays, and a run marks the period after the decision; the sample decided on is not.
     """
     from rlg_nodes.bags import BagError, bag_info, classify, read_landing
     from rlg_nodes.bags.comparing import aligned, to_trace
@@ -122,12 +123,13 @@ def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
                            f"{', '.join(NEEDED_TOPICS)}, imu/roll for imu/data)")
         trace = to_trace(read_landing(bag, leg=leg, roll_source="imu"), label, align=False)
         no_td = f"{path}: no touchdown in the bag (touchdown never true)"
-        if detector is not None and trace.touchdown_s is not None:
-            from rlg_sim.touchdown import first_touchdown
+    if detector is not None and trace.touchdown_s is not None:
+        from rlg_sim.touchdown import first_touchdown
 
-            again = first_touchdown(trace.t, trace.tau, *detector)
-            if again is not None:
-                trace.touchdown_s = again
+        # (a run marks the period its level controller switched on, one after the decision)
+        again = first_touchdown(trace.t, trace.tau, *detector)
+        if again is not None:
+            trace.touchdown_s = again
     trace = aligned(trace, no_td)
     return RecordedLanding(label, trace.t, trace.roll, trace.q, trace.tau, scenario)
 
