@@ -137,18 +137,21 @@ def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
 def _model_trace(params, values: dict[str, float], landing, label: str):
     """Trace of the model's landing (rlg sim's recorded true-roll loop) with `values` and
     the landing's scenario, aligned at its detected touchdown; None if it never touches."""
+    import numpy as np
+
     from rlg_sim.figures import trace_from_series
-    from rlg_sim.fit import model_inputs
+    from rlg_sim.fit import model_inputs, model_touchdown
     from rlg_sim.landing import run_landing
+    from rlg_sim.plant import Plant
 
     own = {k: v for k, v in landing.scenario.items() if k not in values}
     prm, cond = model_inputs(params, {**own, **values})
     run = run_landing(prm, record=True, conditions=cond)
-    # aligned as a run's landing.csv is (rlg_nodes.bags.runs.read_run_csv)
-    on = run.series["lc_active"][:, 0].nonzero()[0]
-    if not len(on):
+    # aligned as the fit aligns it against this recording
+    td = float(model_touchdown(Plant(prm, conditions=cond), run.series,
+                               landing.sample_interval_s)[0])
+    if not np.isfinite(td):
         return None
-    td = float(run.series["t"][on[0]])
     series = dict(run.series)
     series["tau"] = series["effort"]
     tr = trace_from_series(series, label, td)
