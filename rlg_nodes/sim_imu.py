@@ -14,6 +14,8 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from rlg_nodes.drivers import mpu6050_registers as regs
 from rlg_nodes.drivers.mpu6050 import ImuSample, Mounting, Mpu6050, Mpu6050Error
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator
@@ -148,20 +150,24 @@ class ImuRollSensor:
     a new IMU sample whenever t reaches the next sample time of `rate_hz` (the imu_node's
     read rate) and returns the filter's roll [rad], shape (B,), held between samples.
     The sensor sits at the base's CoM (no lever arm). `imu_options` go to SimulatedImu.
+    phase: where in the first period the first sample is taken, as a fraction [0, 1) of
+    the period (0: at t = 0, as imu_node starts on the sim clock).
     """
 
     def __init__(self, batch: int = 1, rate_hz: float = 200.0, seed: int = 0,
-                 **imu_options: Any) -> None:
+                 phase: float = 0.0, **imu_options: Any) -> None:
         if not rate_hz > 0:
             raise ValueError(f"rate_hz = {rate_hz!r}: expected > 0")
+        if not 0.0 <= phase < 1.0:
+            raise ValueError(f"phase = {phase!r}: expected a fraction of the period in [0, 1)")
         self.period_s = 1.0 / rate_hz
         self.imus = [SimulatedImu(seed=seed + i, **imu_options) for i in range(batch)]
         self.roll = [0.0] * batch
         self.rate = [0.0] * batch
         #: the gyro's roll rate [rad/s], (B,), of the last sample (None before the first)
         self.roll_rate = None
-        self._next_t = 0.0
-        self._roll_array = None
+        self._next_t = phase * self.period_s
+        self._roll_array = np.zeros(batch)
 
     @property
     def next_sample_s(self) -> float:
@@ -169,8 +175,6 @@ class ImuRollSensor:
         return self._next_t
 
     def __call__(self, t: float, plant: Any) -> Any:
-        import numpy as np
-
         if t + 1e-12 >= self._next_t:
             # Python floats: numpy scalars would carry through the emulator, the driver and
             # the filter's scalar arithmetic at several times the cost.

@@ -87,3 +87,19 @@ def test_a_faster_imu_estimates_the_roll_at_least_as_well():
     base = rms(200.0, 200.0)
     assert rms(1000.0, 200.0) <= 1.2 * base
     assert rms(1000.0, None) > 2.0 * base
+
+
+def test_the_imu_samples_start_at_the_given_phase_of_their_period():
+    """rlg fit runs its IMU chains at several sampling phases: phase 0.6 of the 5 ms
+    period takes the first sample at 3 ms (the estimate level until then), then every
+    5 ms; a phase outside [0, 1) is refused, naming it."""
+    from rlg_sim.plant import Plant
+
+    plant = Plant(PARAMS)
+    sensor = ImuRollSensor(phase=0.6, **imu_options_from_config(None))
+    assert sensor.next_sample_s == pytest.approx(0.003)
+    assert sensor(0.0, plant).tolist() == [0.0] and sensor.roll_rate is None
+    sensor(0.003, plant)
+    assert sensor.next_sample_s == pytest.approx(0.008) and sensor.roll_rate is not None
+    with pytest.raises(ValueError, match="phase = 1.0"):
+        ImuRollSensor(phase=1.0)
