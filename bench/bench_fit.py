@@ -60,7 +60,8 @@ def main() -> None:
         options = imu_options_from_config(None)
         t0 = time.perf_counter()
         result = fit([landing], params, keys,
-                     imu_sensor=lambda i: ImuRollSensor(seed=1000 + i, **options))
+                     imu_sensor=lambda i, phase: ImuRollSensor(seed=1000 + i, phase=phase,
+                                                               **options))
         wall = time.perf_counter() - t0
         doc = result.as_json()
         print(f"3-parameter fit on one landing: {wall:.1f} s, {doc['evaluations']} evaluations "

@@ -15,8 +15,10 @@ therefore be ones a batch can vary entry by entry (rlg_sim.conditions and the pe
 terrain). Each entry is sampled every `sample_periods` control periods and aligned at its
 touchdown as the recording's detector would find it (model_touchdown: the instant of its
 first contact plus the mean delay of a detector sampling as the recording does), then
-interpolated onto the recorded samples. The alignment's own error (the recording's unknown
-sampling phase, about its sample interval / sqrt(12)) is part of the uncertainty.
+interpolated onto the recorded samples. Where in its sample interval the recording's
+detector decided is not known, so each landing's alignment is fitted along with the keys
+(within half that interval either side, FitProblem.fit_alignment): the keys' uncertainty
+then holds what trades off against it (the descent rate, mostly).
 
 Cost: per signal, the residual (simulated minus recorded) divided by that signal's noise
 scale (:func:`noise_scales`: the recorded signal's own sample-to-sample noise in flight,
@@ -448,7 +450,11 @@ class FitProblem:
 
     params: each landing's parameters (the calibrated file's, with the landing's scenario
     keys), (L,); keys: what is fitted; window [s after touchdown]; scales: noise_scales.
-    A candidate is a point x [key units] (K,), or a population X (P, K).
+    A candidate is a point x [key units] (K,), or a population X (P, K). fit_alignment:
+    each landing's alignment is fitted too, as L more columns after the keys' (the shift
+    [s] of the model's touchdown against the recording's, within half the recording's
+    sample interval either side: the recording's detector decided at an unknown phase of
+    its samples against the contact).
     """
 
     landings: list[RecordedLanding]
@@ -458,14 +464,32 @@ class FitProblem:
     scales: dict[str, float]
     sample_periods: int = 1
     evaluations: int = 0
+    fit_alignment: bool = False
+
+    def _half_intervals(self) -> list[float]:
+        return [0.5 * lnd.sample_interval_s for lnd in self.landings] if (
+            self.fit_alignment) else []
 
     @property
     def lo(self) -> NDArray:
-        return np.array([k.lo for k in self.keys])
+        return np.array([k.lo for k in self.keys] + [-h for h in self._half_intervals()])
 
     @property
     def hi(self) -> NDArray:
-        return np.array([k.hi for k in self.keys])
+        return np.array([k.hi for k in self.keys] + self._half_intervals())
+
+    @property
+    def x0(self) -> NDArray:
+        """The starting point: the keys' initial values (and no alignment shift)."""
+        return np.array([k.initial for k in self.keys] + [0.0] * len(self._half_intervals()))
+
+    def _aligned(self, batch: SimulatedBatch, X: NDArray) -> SimulatedBatch:
+        """batch (entry l P + c is candidate c on landing l) with each candidate's
+        alignment shifts (X's columns after the keys') added to its touchdowns."""
+        k = len(self.keys)
+        if X.shape[1] == k:
+            return batch
+        return replace(batch, touchdown=batch.touchdown + X[:, k:].T.reshape(-1))
 
     def to_x(self, z: NDArray) -> NDArray:
         """Key values from normalised coordinates z in [0, 1] (the optimisers' unit box)."""
@@ -478,7 +502,7 @@ class FitProblem:
         """Every candidate of X (P, K) on every landing as one batch, entry l P + p: the
         landings' parameters differ only in their scenario keys (landing_params), which
         are per-entry values like the fitted ones."""
-        X = np.atleast_2d(X)
+        X = np.atleast_2d(X)[:, :len(self.keys)]
         p = X.shape[0]
         self.evaluations += p
         values: dict[str, list[NDArray]] = {}
@@ -498,7 +522,7 @@ class FitProblem:
         """Scaled residuals of every candidate of X (P, K): (P, M), M over landings,
         signals and channels, each channel's samples in time order (block_sizes)."""
         X = np.atleast_2d(X)
-        return self.residuals_of(self.simulate(X), X.shape[0])
+        return self.residuals_of(self._aligned(self.simulate(X), X), X.shape[0])
 
     def residuals_imu(self, x: NDArray, sensor: Callable[[int], Any]) -> NDArray:
         """Scaled residuals (M,) of candidate x with the IMU chain in the loop: each landing
@@ -506,7 +530,9 @@ class FitProblem:
         level controller). Slow (Python per period): for the model-error term only."""
         from .landing import run_landing
 
-        fitted = {k.key: float(v) for k, v in zip(self.keys, x, strict=True)}
+        x = np.asarray(x, dtype=float)
+        fitted = {k.key: float(v) for k, v in zip(self.keys, x[:len(self.keys)], strict=True)}
+        shift = x[len(self.keys):] if len(x) > len(self.keys) else np.zeros(len(self.params))
         # As long as the window needs (the true-roll landing's touchdown tells when).
         touchdown = self.simulate(np.atleast_2d(x)).touchdown
         self.evaluations -= 1  # (a length, not a candidate)
@@ -518,7 +544,7 @@ class FitProblem:
                               duration_s=min(until, prm.scenario.duration), conditions=cond)
             ser = run.series
             td = model_touchdown(Plant(own, conditions=cond), ser,
-                                 self.landings[l_i].sample_interval_s)
+                                 self.landings[l_i].sample_interval_s) + shift[l_i]
             # the model's roll as its IMU measured it, like the recording's
             series.append(SimulatedBatch(ser["t"], ser["roll_measured"], ser["q"], ser["effort"],
                                          td))
@@ -543,21 +569,6 @@ class FitProblem:
                 parts.append(r.transpose(0, 2, 1).reshape(p, -1))
         return np.concatenate(parts, axis=1)
 
-    def alignment_sensitivity(self, x: NDArray, step_s: float = 5e-4) -> NDArray:
-        """d residuals / d (landing l's touchdown) [per s] at candidate x: (L, M), row l
-        zero outside landing l's blocks; central differences of step_s [s] on one
-        simulated batch (the model's series moved against the recorded samples)."""
-        batch = self.simulate(np.atleast_2d(x))
-        rows = []
-        for l_i in range(len(self.landings)):
-            moved = []
-            for sign in (1.0, -1.0):
-                td = batch.touchdown.copy()
-                td[l_i] += sign * step_s
-                moved.append(self.residuals_of(replace(batch, touchdown=td), 1)[0])
-            rows.append((moved[0] - moved[1]) / (2.0 * step_s))
-        return np.array(rows)
-
     def block_sizes(self) -> list[int]:
         """Lengths of the residual vector's blocks, one per landing, signal and channel (a
         time series each), in residuals()' order."""
@@ -569,7 +580,7 @@ class FitProblem:
 
     def rms(self, x: NDArray) -> dict[str, float]:
         """Per signal, the RMS of the residual [its unit] over every landing's window."""
-        batch = self.simulate(np.atleast_2d(x))
+        batch = self._aligned(self.simulate(np.atleast_2d(x)), np.atleast_2d(x))
         sq = {name: [] for name in SIGNALS}
         for l_i, lnd in enumerate(self.landings):
             idx = _windowed(lnd, self.window)
@@ -596,6 +607,9 @@ class FitResult:
     cost_before: float
     cost_after: float
     problem: FitProblem
+    #: each landing's fitted alignment [s] (L,): the model's touchdown moved by this much
+    #: against the recording's
+    alignment_s: NDArray = field(default_factory=lambda: np.zeros(0))
 
     def as_json(self) -> dict:
         """The issue's object: fitted, initial, uncertainty (None where not identifiable),
@@ -678,23 +692,24 @@ def uncertainty_from_jacobian(J: NDArray, r: NDArray, span: NDArray,
 def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitKey], *,
         window: tuple[float, float] = (-0.05, 1.0), seed: int = 0, maxiter: int = 12,
         popsize: int = 8, sample_periods: int = 1,
-        imu_sensor: Callable[[int], Any] | None = None, imu_runs: int = 3,
-        progress: Callable[[float, str], None] | None = None) -> FitResult:
+        imu_sensor: Callable[[int, float], Any] | None = None, imu_runs: int = 3,
+        imu_steps: int = 5, progress: Callable[[float, str], None] | None = None) -> FitResult:
     """Fit `keys` so that `params` (with each landing's scenario) explains every landing.
 
     differential_evolution (vectorised: a generation is one batch; popsize x K candidates,
     seeded, at most maxiter generations, no polish) in the unit box of the keys' bounds,
     then least_squares (trust region reflective, inside the box) from its best candidate
     with a central-difference Jacobian evaluated as one batch of 2 K candidates.
-    imu_sensor(i): a fresh roll sensor with the IMU chain (e.g.
-    rlg_nodes.sim_imu.ImuRollSensor), its own noise for each i, for the model-error term
-    of the uncertainty: the search runs on the true roll, so at the optimum each landing is
-    run `imu_runs` more times with the IMU chain in the loop (i = run L + landing), and the
-    mean square of the shifts of the optimum that the change of the residuals would cause
-    (one Gauss-Newton step each, -J^+ (r_imu - r)) is added to the statistical variance.
-    The recording's own IMU noise moves the optimum by about as much as another noise
-    does, which is what the spread over several stands for. None: the statistical
-    uncertainty alone.
+    imu_sensor(i, phase): a fresh roll sensor with the IMU chain (e.g.
+    rlg_nodes.sim_imu.ImuRollSensor), its own noise for each i, its first sample at
+    `phase` [0, 1) of its period, to finish on the model the
+    recording comes from: the search runs on the true roll, but the level controller of a
+    recorded landing acts on the IMU's estimate, which runs ahead of the true roll through
+    an impact. From the search's optimum, `imu_steps` Gauss-Newton steps on the residuals
+    of the IMU chain in the loop (each landing run `imu_runs` times, i = run L + landing,
+    their mean; from the search's Jacobian, smooth where the chain's sampled residuals are
+    not), see _imu_chain_refine. None: the true-roll optimum and its statistical
+    uncertainty.
     progress(fraction, stage) reports as it goes.
     """
     from scipy.optimize import differential_evolution, least_squares
@@ -706,14 +721,14 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
     problem = FitProblem(list(landings), [landing_params(params, lnd, keys) for lnd in landings],
                          keys, window,
                          noise_scales(landings, params.servo.friction_nm / math.sqrt(3.0)),
-                         sample_periods)
+                         sample_periods, fit_alignment=True)
     for lnd in landings:
         if len(_windowed(lnd, window)) == 0:
             raise FitError(f"{lnd.label}: no samples in the window {window[0]:g}:{window[1]:g}"
                            " s after touchdown")
-    x0 = np.array([k.initial for k in keys])
+    x0 = problem.x0
     z0 = problem.to_z(x0)
-    n_k = len(keys)
+    n_k = len(x0)  # the keys and each landing's alignment
     r0 = problem.residuals(x0[None])[0]
     rms_before = problem.rms(x0)
 
@@ -760,28 +775,65 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
     span = problem.hi - problem.lo
     sigma, ok = uncertainty_from_jacobian(J, r, span, problem.block_sizes())
     x_fit = problem.to_x(z_fit)
-    # Each recording's touchdown is found on its own samples, at an unknown phase of their
-    # interval T against the contact: an alignment error of about T / sqrt(12) (uniform),
-    # which moves the optimum by -J^+ (d r / d alignment) times that.
-    align = problem.alignment_sensitivity(x_fit)
-    for l_i, lnd in enumerate(landings):
-        shift = np.linalg.lstsq(J, -align[l_i], rcond=None)[0] * span
-        sigma = np.sqrt(sigma ** 2 + (shift * lnd.sample_interval_s / math.sqrt(12.0)) ** 2)
-    ok &= sigma <= 0.5 * span
-    sigma = np.where(ok, sigma, np.inf)
     if imu_sensor is not None:
-        if progress is not None:
-            progress(0.95, "IMU chain")
-        n_l = len(landings)
-        shifts = [np.linalg.lstsq(J, -(problem.residuals_imu(
-            x_fit, lambda l_i, k=k: imu_sensor(k * n_l + l_i)) - r), rcond=None)[0] * span
-            for k in range(imu_runs)]
-        sigma = np.sqrt(sigma ** 2 + np.mean(np.square(shifts), axis=0))
-        ok &= sigma <= 0.5 * span
-        sigma = np.where(ok, sigma, np.inf)
+        x_fit, sigma, ok = _imu_chain_refine(problem, x_fit, J, span, imu_sensor, imu_runs,
+                                             imu_steps, progress)
     rms_after = problem.rms(x_fit)
     if progress is not None:
         progress(1.0, "done")
-    return FitResult(keys, x_fit, sigma, ok, rms_before, rms_after, len(landings),
+    k = len(keys)
+    return FitResult(keys, x_fit[:k], sigma[:k], ok[:k], rms_before, rms_after, len(landings),
                      problem.evaluations, time.perf_counter() - started, float(r0 @ r0),
-                     float(r @ r), problem)
+                     float(r @ r), problem, x_fit[k:])
+
+
+def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray,
+                      imu_sensor: Callable[[int], Any], runs: int, steps: int,
+                      progress: Callable[[float, str], None] | None
+                      ) -> tuple[NDArray, NDArray, NDArray]:
+    """Gauss-Newton steps z <- z - J^+ mean_k r_k(z) (inside the unit box) on the residuals
+    r_k of the IMU chain in the loop, J starting as the true-roll Jacobian of the search's
+    optimum x (the unit box's coordinates, span = hi - lo) and updated along each step
+    (Broyden); the step with the smallest mean residual is kept. k runs over `runs` IMU
+    chains, imu_sensor(i, phase): each its own noise and its own sampling phase (k / runs
+    of the IMU's period), the same ones at every step, so that the steps see the
+    parameters, not a new noise. The phases because a recording's IMU samples fall at an
+    unknown phase of the impact, and one phase alone makes the residuals jump as the
+    fitted values move the impact across a sample. Returns x, the 1-sigma uncertainty and
+    identifiability: the statistical one of the mean residual, and the spread of what each
+    chain alone would move x by (-J^+ (r_k - mean r)), standing for the recording's own
+    noise and phase.
+    """
+    n_l = len(problem.landings)
+    runs = max(int(runs), 1)
+    z = problem.to_z(x)
+
+    def residuals(z: NDArray) -> NDArray:
+        x = problem.to_x(z)
+        return np.array([problem.residuals_imu(
+            x, lambda l_i, k=k: imu_sensor(k * n_l + l_i, k / runs)) for k in range(runs)])
+
+    R = residuals(z)
+    mean = R.mean(axis=0)
+    best = (float(mean @ mean), z, R, mean, J)
+    for step in range(max(int(steps), 0)):
+        if progress is not None:
+            progress(0.9 + 0.1 * step / max(steps, 1), "IMU chain")
+        z_new = np.clip(z - np.linalg.pinv(J) @ mean, 0.0, 1.0)
+        dz = z_new - z
+        if not np.any(dz):
+            break
+        R = residuals(z_new)
+        new_mean = R.mean(axis=0)
+        # Broyden's update: J learns how the chain's residuals answer along the step
+        J = J + np.outer(new_mean - mean - J @ dz, dz) / float(dz @ dz)
+        z, mean = z_new, new_mean
+        if float(mean @ mean) < best[0]:
+            best = (float(mean @ mean), z, R, mean, J)
+    _, z, R, mean, J = best  # (near the fixed point the chains' sampling jitters the steps)
+    sigma, ok = uncertainty_from_jacobian(J, mean, span, problem.block_sizes())
+    if runs > 1:
+        moved = (np.linalg.pinv(J) @ (R - mean).T).T * span  # (runs, K + L)
+        sigma = np.sqrt(sigma ** 2 + np.var(moved, axis=0, ddof=1))
+    ok &= sigma <= 0.5 * span
+    return problem.to_x(z), np.where(ok, sigma, np.inf), ok

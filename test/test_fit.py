@@ -113,8 +113,10 @@ def test_a_bag_with_imu_roll_instead_of_imu_data_is_read_alike(data, tmp_path):
 
 
 def test_fit_recovers_the_changed_values_from_a_graph_recording(data):
-    res = rlg("fit", str(data["bag"]), "--params", ",".join(TRUE), "--json", "--maxiter", "8",
-              "--imu-runs", "0")  # (the uncertainty's model-error term is the run's test)
+    """Each of the four changed values within 10 % and within three of its reported
+    (1 sigma) uncertainties; measured on such recordings: about one of them or less. The
+    fit finishes on the IMU chain, the graph's level controller acts on the estimate."""
+    res = rlg("fit", str(data["bag"]), "--params", ",".join(TRUE), "--json", "--maxiter", "8")
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert set(doc) == JSON_KEYS and doc["landings"] == 1
@@ -124,6 +126,8 @@ def test_fit_recovers_the_changed_values_from_a_graph_recording(data):
         assert doc["identifiable"][key], key
         err = abs(doc["fitted"][key] - true)
         assert err <= 0.10 * abs(true), (key, doc["fitted"][key], true)
+        assert err <= 3 * doc["uncertainty"][key], (key, doc["fitted"][key],
+                                                    doc["uncertainty"])
     assert doc["rms_after"]["roll_rad"] * 5 <= doc["rms_before"]["roll_rad"]
 
 
@@ -188,10 +192,8 @@ def fitted_a(data):
 
 
 def test_fit_of_a_run_recovers_the_ground_within_its_uncertainty(data, fitted_a):
-    """A run of `rlg sim` (emulated IMU in its loop): the model differs from it by the
-    estimate alone, which the uncertainty's model-error term stands for. Within three
-    reported (1 sigma) uncertainties: here the fit lands about 2 of them from the truth (the
-    Gauss-Newton shifts of a few other IMU noises estimate the recording's own short)."""
+    """A run of `rlg sim` (emulated IMU in its loop), fitted on the IMU chain at the end:
+    within three reported (1 sigma) uncertainties (measured: about half of one)."""
     doc, out = fitted_a
     keys = GROUND
     for key in keys.split(","):
@@ -368,3 +370,25 @@ def test_the_models_touchdown_moves_with_the_impact_without_period_steps():
     # every row seen, the debounce's 5 samples: 4 rows more than the first above, less
     # the mean wait for a 5 ms sample (2 rows)
     assert one_khz.touchdown - batch.touchdown == pytest.approx(np.full(12, 0.002), abs=1e-9)
+
+
+def test_the_fit_finds_a_recordings_alignment_within_its_sample_interval():
+    """A model landing sampled at 200 Hz whose touchdown was found 1.5 ms late (the
+    detector's sample fell there): fitted with the stiffness changed, the alignment comes
+    back as +1.5 ms and the stiffness as the model's, where the alignment is bounded by half
+    the sample interval either side."""
+    from rlg_sim.fit import RecordedLanding, fit, parse_keys, simulate_batch
+
+    params = load_params()
+    batch = simulate_batch(params, {"ground.stiffness_n_m": np.array([1500.0])},
+                           until_s=0.6, interval_s=0.005)
+    t = np.arange(-0.05, 0.6, 0.005)
+    sim = batch.at(np.array([0]), t + 0.0015)
+    rec = RecordedLanding("model", t, sim["roll_rad"][0, :, 0], sim["joint_position_rad"][0],
+                          sim["effort_nm"][0])
+    keys = parse_keys(["ground.stiffness_n_m=1000:2500"], params)
+    got = fit([rec], params.with_overrides({"ground.stiffness_n_m": 1200.0}), keys,
+              window=(-0.05, 0.5), maxiter=6)
+    assert got.problem.lo[-1] == pytest.approx(-0.0025)
+    assert got.alignment_s[0] == pytest.approx(0.0015, abs=2e-4)
+    assert got.fitted[0] == pytest.approx(1500.0, rel=0.01)

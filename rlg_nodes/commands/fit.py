@@ -48,9 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--maxiter", type=int, default=12,
                    help="generations of differential evolution (default 12)")
     p.add_argument("--imu-runs", type=int, default=3, metavar="N",
-                   help="landings with the IMU chain in the loop for the uncertainty's "
-                   "model-error term, each with its own noise (default 3; 0: the "
-                   "statistical uncertainty alone)")
+                   help="IMU chains (emulated MPU-6050 and filter in the loop, each its own "
+                   "noise and sampling phase) the fit finishes on, as the recorded level "
+                   "controller acted on the estimate (default 3; 0: the true roll only)")
     p.set_defaults(func=run)
 
 
@@ -281,10 +281,10 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         return fail(str(exc))
 
-    def imu_sensor(i: int) -> ImuRollSensor:
-        # the IMU chain for the uncertainty's model-error term; its own noise seeds, not
-        # `rlg sim`'s default 0 (a run's recording would otherwise be replayed exactly)
-        return ImuRollSensor(seed=1000 * (args.seed + 1) + i, **options)
+    def imu_sensor(i: int, phase: float) -> ImuRollSensor:
+        # the IMU chain the fit finishes on; its own noise seeds, not `rlg sim`'s default 0
+        # (a run's recording would otherwise be replayed exactly)
+        return ImuRollSensor(seed=1000 * (args.seed + 1) + i, phase=phase, **options)
 
     progress = _Progress()
     try:
@@ -301,7 +301,10 @@ def run(args: argparse.Namespace) -> int:
 
         full = {**doc, "data": names, "window_s": list(window),
                 "noise_scales": result.problem.scales, "notes": notes,
-                "roll_source_model": "true roll (compiled loop)"}
+                "roll_source_model": (f"true roll (compiled loop), then {args.imu_runs} IMU "
+                                      "chains" if args.imu_runs else
+                                      "true roll (compiled loop)"),
+                "alignment_s": [float(a) for a in result.alignment_s]}
         for lnd in landings:
             traces_in.append(_recorded_trace(lnd, params, Trace))
         config = args.config if args.config is not None else default_config_path()
