@@ -28,7 +28,7 @@ TARGET_S = 60.0
 
 
 def main() -> None:
-    from rlg_nodes.commands.fit import read_recorded
+    from rlg_nodes.commands.fit import read_recorded, touchdown_detector_of
     from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
     from rlg_sim.config import default_config_path
     from rlg_sim.config_edit import set_values
@@ -44,7 +44,8 @@ def main() -> None:
                         "--out", str(run), "--duration", "3"], check=True,
                        capture_output=True)
         params = load_params()
-        landing = read_recorded(run, "run", params.leg, root, [])
+        landing = read_recorded(run, "run", params.leg, root, [],
+                                touchdown_detector_of(None, params))
         keys = parse_keys(list(TRUE), params)
         prob = FitProblem([landing], [landing_params(params, landing, keys)], keys,
                           (-0.05, 1.0), noise_scales([landing]))

@@ -419,8 +419,9 @@ def model_touchdown(plant: Any, series: Mapping[str, NDArray],
     The model's efforts change once per control period, so its own detector decides on
     the period grid, 1 ms steps that a landing's impact moves through while the fitted
     values move smoothly (a saw-tooth in the cost). Here the time is the instant of the
-    first contact (first_contact) plus half a row (the rows' mean lag behind it) plus the
-    mean delay from the contact's row to the recorded detector's decision
+    first contact (first_contact) plus the mean lag of the first row with a normal force
+    behind it (one physics step and half a row) plus the mean delay from that row to the
+    recorded detector's decision
     (rlg_sim.touchdown.expected_decision_delay, on the model's own detector signal and
     debounce): continuous in the fitted values. series: as first_contact's, plus "normal"
     (n, B, 2) and "effort" (n, B, 4).
@@ -440,7 +441,11 @@ def model_touchdown(plant: Any, series: Mapping[str, NDArray],
         samples = math.ceil(det.debounce_s / (e * row_s) - 1e-9)
         delay[sel] = expected_decision_delay(signal[:, sel], first[sel], int(e), samples,
                                              det.threshold)
-    out = first_contact(plant, series, first) + 0.5 * row_s + delay * row_s
+    # The first row with a normal force is the first to end after the contact plus one
+    # physics step (a row's force is its last step's, computed where that step began): on
+    # average half a row after that.
+    lag = plant.params.physics_dt + 0.5 * row_s
+    out = first_contact(plant, series, first) + lag + delay * row_s
     return np.where(has, out, np.inf)
 
 
@@ -800,9 +805,9 @@ def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray
     parameters, not a new noise. The phases because a recording's IMU samples fall at an
     unknown phase of the impact, and one phase alone makes the residuals jump as the
     fitted values move the impact across a sample. Returns x, the 1-sigma uncertainty and
-    identifiability: the statistical one of the mean residual, and the spread of what each
-    chain alone would move x by (-J^+ (r_k - mean r)), standing for the recording's own
-    noise and phase.
+    identifiability: the statistical one of the mean residual (on the search's Jacobian),
+    the spread of what each chain alone would move x by (-J^+ (r_k - mean r)), standing
+    for the recording's own noise and phase, and the correction itself (x's move).
     """
     n_l = len(problem.landings)
     runs = max(int(runs), 1)
@@ -815,7 +820,7 @@ def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray
 
     R = residuals(z)
     mean = R.mean(axis=0)
-    best = (float(mean @ mean), z, R, mean, J)
+    J0, best = J, (float(mean @ mean), z, R, mean)
     for step in range(max(int(steps), 0)):
         if progress is not None:
             progress(0.9 + 0.1 * step / max(steps, 1), "IMU chain")
@@ -829,11 +834,16 @@ def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray
         J = J + np.outer(new_mean - mean - J @ dz, dz) / float(dz @ dz)
         z, mean = z_new, new_mean
         if float(mean @ mean) < best[0]:
-            best = (float(mean @ mean), z, R, mean, J)
-    _, z, R, mean, J = best  # (near the fixed point the chains' sampling jitters the steps)
-    sigma, ok = uncertainty_from_jacobian(J, mean, span, problem.block_sizes())
+            best = (float(mean @ mean), z, R, mean)
+    _, z, R, mean = best  # (near the fixed point the chains' sampling jitters the steps)
+    # the uncertainty on the search's Jacobian: Broyden's is fit for steps, not for this
+    sigma, ok = uncertainty_from_jacobian(J0, mean, span, problem.block_sizes())
     if runs > 1:
-        moved = (np.linalg.pinv(J) @ (R - mean).T).T * span  # (runs, K + L)
+        moved = (np.linalg.pinv(J0) @ (R - mean).T).T * span  # (runs, K + L)
         sigma = np.sqrt(sigma ** 2 + np.var(moved, axis=0, ddof=1))
+    # A few steps on residuals this rough: the correction they made is only known to
+    # about its own size, so it counts in full.
+    x_end = problem.to_x(z)
+    sigma = np.sqrt(np.where(np.isfinite(sigma), sigma, 0.0) ** 2 + (x_end - x) ** 2)
     ok &= sigma <= 0.5 * span
-    return problem.to_x(z), np.where(ok, sigma, np.inf), ok
+    return x_end, np.where(ok, sigma, np.inf), ok

@@ -222,11 +222,12 @@ def test_fit_of_a_run_recovers_the_ground_within_its_uncertainty(data, fitted_a)
 def test_calibrated_file_predicts_a_held_out_landing_better(data, fitted_a):
     """Calibrated on A (12 degrees, 0.5 m/s), the model predicts B (6 degrees, 0.35 m/s)
     better than the package's file: held-out residuals of every signal."""
-    from rlg_nodes.commands.fit import read_recorded
+    from rlg_nodes.commands.fit import read_recorded, touchdown_detector_of
     from rlg_sim.fit import FitProblem, landing_params, noise_scales, parse_keys
 
     default = load_params()
-    landing = read_recorded(data["runs"]["B"], "B", default.leg, data["root"], [])
+    landing = read_recorded(data["runs"]["B"], "B", default.leg, data["root"], [],
+                            touchdown_detector_of(None, default))
     assert landing.scenario["terrain.slope_rad"] == pytest.approx(math.radians(6))
 
     def held_out(path: Path | None) -> dict[str, float]:

@@ -82,6 +82,17 @@ def _bag_dir_readable(bag: Path, tmp: Path, notes: list[str]) -> Path:
     return copy
 
 
+def touchdown_detector_of(config: Path | None, params: Any) -> tuple[Any, tuple[int, ...], float]:
+    """The detector read_recorded finds a landing's touchdown with: (params.touchdown, the
+    watched joints, the baseline's time constant [s]) from `config`'s touchdown_detector
+    section (the package's file when None), as the node runs it."""
+    from rlg_nodes.node_params import section_values
+
+    td_node = section_values(config, "touchdown_detector")
+    return (params.touchdown, (0, 1) if td_node["watch_knees"] else (0,),
+            td_node["baseline_tau_s"])
+
+
 def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
                   detector: tuple[Any, tuple[int, ...], float] | None = None):
     """One input as an rlg_sim.fit.RecordedLanding: only what the prototype records.
@@ -251,11 +262,7 @@ def run(args: argparse.Namespace) -> int:
         inputs = [classify(p) for p in args.inputs]
     except (ConfigError, FitError, BagError) as exc:
         return fail(str(exc))
-    from rlg_nodes.node_params import section_values
-
-    td_node = section_values(args.config, "touchdown_detector")
-    detector = (params.touchdown, (0, 1) if td_node["watch_knees"] else (0,),
-                td_node["baseline_tau_s"])
+    detector = touchdown_detector_of(args.config, params)
     labels = default_labels(inputs)
     notes: list[str] = []
     landings, traces_in, names = [], [], []
