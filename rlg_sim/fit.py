@@ -17,8 +17,9 @@ touchdown as the recording's detector would find it (model_touchdown: the instan
 first contact plus the mean delay of a detector sampling as the recording does), then
 interpolated onto the recorded samples. Where in its sample interval the recording's
 detector decided is not known, so each landing's alignment is fitted along with the keys
-(within half that interval either side, FitProblem.fit_alignment): the keys' uncertainty
-then holds what trades off against it (the descent rate, mostly).
+(within half that interval either side, with the prior of a phase uniform over it,
+FitProblem.fit_alignment): the keys' uncertainty then holds what trades off against it
+(the descent rate, mostly).
 
 Cost: per signal, the residual (simulated minus recorded) divided by that signal's noise
 scale (:func:`noise_scales`: the recorded signal's own sample-to-sample noise in flight,
@@ -459,7 +460,8 @@ class FitProblem:
     each landing's alignment is fitted too, as L more columns after the keys' (the shift
     [s] of the model's touchdown against the recording's, within half the recording's
     sample interval either side: the recording's detector decided at an unknown phase of
-    its samples against the contact).
+    its samples against the contact), each with a prior residual (the shift over the
+    uniform phase's standard deviation, T / sqrt(12)) after the signals' residuals.
     """
 
     landings: list[RecordedLanding]
@@ -475,13 +477,25 @@ class FitProblem:
         return [0.5 * lnd.sample_interval_s for lnd in self.landings] if (
             self.fit_alignment) else []
 
+    def _bounds_s(self) -> list[float]:
+        """How far each fitted alignment may move [s]: its whole sample interval either
+        side (the prior, not the box, keeps it near the middle)."""
+        return list(self._half_intervals())
+
+    def _alignment_prior(self, X: NDArray) -> NDArray:
+        """The alignment shifts' prior residuals (P, L): each shift over its spread, the
+        standard deviation of a phase uniform over the sample interval (T / sqrt(12)); (P, 0)
+        without fitted alignments."""
+        sd = np.array([2.0 * h / math.sqrt(12.0) for h in self._half_intervals()])
+        return X[:, len(self.keys):] / sd if len(sd) else np.zeros((X.shape[0], 0))
+
     @property
     def lo(self) -> NDArray:
-        return np.array([k.lo for k in self.keys] + [-h for h in self._half_intervals()])
+        return np.array([k.lo for k in self.keys] + [-b for b in self._bounds_s()])
 
     @property
     def hi(self) -> NDArray:
-        return np.array([k.hi for k in self.keys] + self._half_intervals())
+        return np.array([k.hi for k in self.keys] + self._bounds_s())
 
     @property
     def x0(self) -> NDArray:
@@ -527,7 +541,8 @@ class FitProblem:
         """Scaled residuals of every candidate of X (P, K): (P, M), M over landings,
         signals and channels, each channel's samples in time order (block_sizes)."""
         X = np.atleast_2d(X)
-        return self.residuals_of(self._aligned(self.simulate(X), X), X.shape[0])
+        return np.concatenate([self.residuals_of(self._aligned(self.simulate(X), X), X.shape[0]),
+                               self._alignment_prior(X)], axis=1)
 
     def residuals_imu(self, x: NDArray, sensor: Callable[[int], Any]) -> NDArray:
         """Scaled residuals (M,) of candidate x with the IMU chain in the loop: each landing
@@ -554,7 +569,8 @@ class FitProblem:
             series.append(SimulatedBatch(ser["t"], ser["roll_measured"], ser["q"], ser["effort"],
                                          td))
         return np.concatenate([self.residuals_of(b, 1, only=l_i)[0]
-                               for l_i, b in enumerate(series)])
+                               for l_i, b in enumerate(series)]
+                              + [self._alignment_prior(x[None])[0]])
 
     def residuals_of(self, batch: SimulatedBatch, p: int, only: int | None = None
                      ) -> NDArray:
@@ -581,7 +597,7 @@ class FitProblem:
         for lnd in self.landings:
             n = len(_windowed(lnd, self.window))
             out += [n] * sum(lnd.signals()[name].shape[1] for name in SIGNALS)
-        return out
+        return out + [1] * len(self._half_intervals())  # (the alignments' prior)
 
     def rms(self, x: NDArray) -> dict[str, float]:
         """Per signal, the RMS of the residual [its unit] over every landing's window."""
@@ -695,7 +711,7 @@ def uncertainty_from_jacobian(J: NDArray, r: NDArray, span: NDArray,
 
 
 def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitKey], *,
-        window: tuple[float, float] = (-0.05, 1.0), seed: int = 0, maxiter: int = 12,
+        window: tuple[float, float] = (-0.05, 1.0), seed: int = 0, maxiter: int = 16,
         popsize: int = 8, sample_periods: int = 1,
         imu_sensor: Callable[[int, float], Any] | None = None, imu_runs: int = 3,
         imu_steps: int = 5, progress: Callable[[float, str], None] | None = None) -> FitResult:

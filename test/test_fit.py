@@ -376,8 +376,8 @@ def test_the_models_touchdown_moves_with_the_impact_without_period_steps():
 def test_the_fit_finds_a_recordings_alignment_within_its_sample_interval():
     """A model landing sampled at 200 Hz whose touchdown was found 1.5 ms late (the
     detector's sample fell there): fitted with the stiffness changed, the alignment comes
-    back as +1.5 ms and the stiffness as the model's, where the alignment is bounded by half
-    the sample interval either side."""
+    back as +1.5 ms and the stiffness as the model's, the alignment bounded by half the
+    sample interval either side and held near its middle by a prior."""
     from rlg_sim.fit import RecordedLanding, fit, parse_keys, simulate_batch
 
     params = load_params()
@@ -393,3 +393,6 @@ def test_the_fit_finds_a_recordings_alignment_within_its_sample_interval():
     assert got.problem.lo[-1] == pytest.approx(-0.0025)
     assert got.alignment_s[0] == pytest.approx(0.0015, abs=2e-4)
     assert got.fitted[0] == pytest.approx(1500.0, rel=0.01)
+    # the shift's prior residual, last: the shift over a uniform phase's spread, T / sqrt 12
+    prior = got.problem.residuals(np.array([[1500.0, 0.001]]))[0, -1]
+    assert prior == pytest.approx(0.001 / (0.005 / math.sqrt(12.0)), rel=1e-3)

@@ -45,8 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the samples compared, in s from the detected touchdown "
                    "(default -0.05:1.0; a negative start as --window=-0.1:0.5)")
     p.add_argument("--seed", type=int, default=0, help="the search's random seed")
-    p.add_argument("--maxiter", type=int, default=12,
-                   help="generations of differential evolution (default 12)")
+    p.add_argument("--maxiter", type=int, default=16,
+                   help="generations of differential evolution (default 16)")
     p.add_argument("--imu-runs", type=int, default=3, metavar="N",
                    help="IMU chains (emulated MPU-6050 and filter in the loop, each its own "
                    "noise and sampling phase) the fit finishes on, as the recorded level "
