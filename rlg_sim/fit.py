@@ -9,8 +9,8 @@ landings match them.
 The simulated side runs every candidate parameter set as one entry of a batch through the
 same stepper, plant, controllers and detector as `rlg sim` (rlg_sim.stepper, compiled:
 `LandingStepper.run`), on the true roll (the `--true-roll` path: the IMU chain in the loop
-would cost about 0.3 ms of Python per sample and per entry; its estimate errs 0.016 degree
-RMS on the paper's landing, far below the residuals a fit works on). The fitted keys must
+costs about 0.3 ms of Python per sample and per entry, too much for a search; the fit
+finishes on it, see fit()). The fitted keys must
 therefore be ones a batch can vary entry by entry (rlg_sim.conditions and the per-entry
 terrain). Each entry is sampled every `sample_periods` control periods and aligned at its
 touchdown as the recording's detector would find it (model_touchdown: the instant of its
@@ -28,9 +28,10 @@ least their accuracy as a torque, the gear friction they leave out), over the wi
 [start, end] s after touchdown; the cost is the sum of the squares over every landing,
 signal and sample. The search: scipy's differential_evolution, vectorised (each generation's
 whole population is one batch), then least_squares from its best point with the Jacobian
-by central differences (again one batch), and the uncertainty of each key from that
-Jacobian at the optimum: cov = c s^2 (J^T J)^-1 with s^2 the residual variance and c the
-inflation for residuals correlated in time (correlation_inflation).
+by central differences (again one batch), then a few Gauss-Newton steps on IMU chains in
+the loop (_imu_chain_refine); the uncertainty of each key from that Jacobian, cov = c s^2
+(J^T J)^-1 with s^2 the residual variance and c the inflation for residuals correlated in
+time (correlation_inflation), with the chains' spread and the finish's correction.
 
 Units: SI (s, rad, m, N, N m) throughout; arrays say their shapes where they are built.
 """
