@@ -478,11 +478,6 @@ class FitProblem:
         return [0.5 * lnd.sample_interval_s for lnd in self.landings] if (
             self.fit_alignment) else []
 
-    def _bounds_s(self) -> list[float]:
-        """How far each fitted alignment may move [s]: its whole sample interval either
-        side (the prior, not the box, keeps it near the middle)."""
-        return list(self._half_intervals())
-
     def _alignment_prior(self, X: NDArray) -> NDArray:
         """The alignment shifts' prior residuals (P, L): each shift over its spread, the
         standard deviation of a phase uniform over the sample interval (T / sqrt(12)); (P, 0)
@@ -492,11 +487,11 @@ class FitProblem:
 
     @property
     def lo(self) -> NDArray:
-        return np.array([k.lo for k in self.keys] + [-b for b in self._bounds_s()])
+        return np.array([k.lo for k in self.keys] + [-h for h in self._half_intervals()])
 
     @property
     def hi(self) -> NDArray:
-        return np.array([k.hi for k in self.keys] + self._bounds_s())
+        return np.array([k.hi for k in self.keys] + self._half_intervals())
 
     @property
     def x0(self) -> NDArray:
@@ -548,7 +543,7 @@ class FitProblem:
     def residuals_imu(self, x: NDArray, sensor: Callable[[int], Any]) -> NDArray:
         """Scaled residuals (M,) of candidate x with the IMU chain in the loop: each landing
         as `rlg sim` runs it (recorded, the roll_sensor sensor(landing index) feeding the
-        level controller). Slow (Python per period): for the model-error term only."""
+        level controller). Slow (Python per period): for the fit's finish only."""
         from .landing import run_landing
 
         x = np.asarray(x, dtype=float)
@@ -810,7 +805,7 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
 
 
 def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray,
-                      imu_sensor: Callable[[int], Any], runs: int, steps: int,
+                      imu_sensor: Callable[[int, float], Any], runs: int, steps: int,
                       progress: Callable[[float, str], None] | None
                       ) -> tuple[NDArray, NDArray, NDArray]:
     """Gauss-Newton steps z <- z - J^+ mean_k r_k(z) (inside the unit box) on the residuals
