@@ -22,7 +22,8 @@ from .touchdown import _detect
 
 @njit(cache=True)
 def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, wind,
-                servo, det, level, thrust_loop, m, est, ax):  # pragma: no cover - compiled
+                servo, det, level, thrust_loop, m, est, ax,
+                law_dt=-1.0):  # pragma: no cover - compiled
     """Control periods k0 .. k0 + n - 1; returns the plant's time [s].
 
     The same steps, in the same order, as LandingStepper.control() then .advance(): see
@@ -30,7 +31,9 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
     the controller's roll input when measured (an estimate held over these periods, as an
     IMU between samples) and the estimate's error metrics; ax: the AX-18A servos (AxLoop,
     they drive the joints instead of the PID, and report the effort; None: the PID does,
-    and numba compiles this loop without the AX-18A's branches).
+    and numba compiles this loop without the AX-18A's branches). law_dt [s]: < 0, the
+    level law steps every period by dt; > 0, once, in period k0, by law_dt (the periods
+    follow one sample of the controller's input), and holds in the others; 0: holds.
     """
     b = state.q.shape[0]
     s, lv, c = state, level, state.contact
@@ -65,14 +68,16 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
                 m.lc_trigger_t[i] = t
                 lv.integral[i] = 0.0
                 lv.active[i] = True
-        if lv.uses_load:
-            _low_pass(lv.load, effort[:, 1, 0] - effort[:, 0, 0], lv.load_filter_s, dt)
-        _level_update_law(roll, rate, lv.load, lv.active, lv.integral, lv.y_inc,
-                          lv.error, lv.clamped, lv.kp, lv.ki, lv.rate_gain, lv.load_gain,
-                          lv.limit, dt)
-        if lv.active.any():
-            _joint_targets(lv.y_inc, lv.foot_x, lv.foot_y, lv.L1, lv.L2, lv.reach_lo,
-                           lv.reach_hi, lv.q_ref, lv.reach_clamped)
+        if law_dt < 0.0 or (k == k0 and law_dt > 0.0):  # sampled: answers period k0's
+            step = dt if law_dt < 0.0 else law_dt
+            if lv.uses_load:
+                _low_pass(lv.load, effort[:, 1, 0] - effort[:, 0, 0], lv.load_filter_s, step)
+            _level_update_law(roll, rate, lv.load, lv.active, lv.integral, lv.y_inc,
+                              lv.error, lv.clamped, lv.kp, lv.ki, lv.rate_gain, lv.load_gain,
+                              lv.limit, step)
+            if lv.active.any():
+                _joint_targets(lv.y_inc, lv.foot_x, lv.foot_y, lv.L1, lv.L2, lv.reach_lo,
+                               lv.reach_hi, lv.q_ref, lv.reach_clamped)
         # -- advance: servos, thrust, physics substeps, metrics at the period's end
         if ax is not None:
             ax_goal(ax.goal, lv.q_ref, ax.settings.moving_speed, dt)

@@ -35,8 +35,32 @@ from .terrain import Terrain
 #: offer `roll_rate` (the gyro's rate [rad/s], (B,)); the pi_rate_load law then uses it.
 #: One that samples (an IMU) and offers `next_sample_s` (the time [s] of its next sample,
 #: holding its output until then) is called once per sample only, the periods between
-#: compiled.
+#: compiled, and the level law answers each of its samples as the level_controller node
+#: does (trigger imu): one step per sample, by the time since the sample before, its
+#: references held until the next (LandingStepper.control's law_dt).
 RollSensor = Callable[[float, Plant], NDArray]
+
+
+class _SampleClock:
+    """The law's time step at each period of a sampled sensor: when the period brought a
+    new sample, the sensor's `period_s` (or, without one, the time [s] since its previous
+    sample; the first: to its next), else 0 (control()'s law_dt); None for a sensor that
+    gives a value every period."""
+
+    def __init__(self, sensor: RollSensor | None) -> None:
+        self.sampled = hasattr(sensor, "next_sample_s")
+        self.sensor = sensor
+        self.last: float | None = None
+
+    def law_dt(self, t: float, next_before: float) -> float | None:
+        if not self.sampled:
+            return None
+        nxt = self.sensor.next_sample_s
+        if nxt == next_before:
+            return 0.0
+        step = nxt - t if self.last is None else t - self.last
+        self.last = t
+        return float(getattr(self.sensor, "period_s", step))
 
 
 @dataclass
@@ -96,22 +120,32 @@ def run_landing(
             stepper.run(min(chunk, n_steps - k))
             if progress is not None:
                 progress(stepper.k, n_steps)
-    elif hasattr(roll_sensor, "next_sample_s") and not record:
+    clock = _SampleClock(roll_sensor)
+    if clock.sampled and not record:
         # An IMU: Python once per sample, the periods up to the next one compiled, on the
         # estimate it holds in between (as the sensor returns it every period).
         dt = params.control_dt
         while stepper.k < n_steps:
-            roll = roll_sensor(stepper.t, plant)
+            t, before = stepper.t, roll_sensor.next_sample_s
+            roll = roll_sensor(t, plant)
             held = 1
             while (stepper.k + held < n_steps
                    and (stepper.k + held) * dt + 1e-12 < roll_sensor.next_sample_s):
                 held += 1
-            stepper.run(held, roll, getattr(roll_sensor, "roll_rate", None))
+            stepper.run(held, roll, getattr(roll_sensor, "roll_rate", None),
+                        law_dt=clock.law_dt(t, before))
             if progress is not None:
                 progress(stepper.k, n_steps)
     for k in range(stepper.k, n_steps):
-        roll = None if roll_sensor is None else roll_sensor(stepper.t, plant)
-        stepper.advance(stepper.control(roll, getattr(roll_sensor, "roll_rate", None)))
+        law_dt = None
+        if roll_sensor is None:
+            roll = None
+        else:
+            t, before = stepper.t, getattr(roll_sensor, "next_sample_s", None)
+            roll = roll_sensor(t, plant)
+            law_dt = clock.law_dt(t, before)
+        stepper.advance(stepper.control(roll, getattr(roll_sensor, "roll_rate", None),
+                                        law_dt=law_dt))
         if progress is not None and (k + 1) % every == 0:
             progress(k + 1, n_steps)
     wall = time.perf_counter() - started

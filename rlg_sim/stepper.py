@@ -116,7 +116,8 @@ class LandingStepper:
         """Time [s] of the present state: the start of the next control period."""
         return self.k * self.dt
 
-    def control(self, roll: NDArray | None = None, roll_rate: NDArray | None = None) -> NDArray:
+    def control(self, roll: NDArray | None = None, roll_rate: NDArray | None = None,
+                law_dt: float | None = None) -> NDArray:
         """The controller's half of the period: joint references [rad], (B, 2, 2).
 
         roll: the measured base roll [rad], (B,) (an estimate; its error against the true
@@ -124,6 +125,11 @@ class LandingStepper:
         rate for the pi_rate_load law, None: the true rate. Detects touchdown from the
         efforts the servos report, switches the level law on at detected touchdown and,
         once it is on, turns its height change into joint references (clamped to the reach).
+        law_dt [s]: None, the law steps every period by dt; otherwise the law answers
+        sensor samples, as the level_controller node does (one command per IMU sample,
+        held until the next): a period that brings a new sample steps it by law_dt (the
+        time since the sample before), and 0 (no new sample) leaves the law and its
+        references as they are (a touchdown detected then is answered at the next sample).
         """
         s, t, level = self.plant.state, self.k * self.dt, self.level
         if roll is None:
@@ -137,8 +143,11 @@ class LandingStepper:
         if newly.any():
             self.metrics.triggered(t, newly)
             level.engage(self.detector.touchdown)
-        self.y_inc = level.update(roll, self.dt, roll_rate=s.roll_rate if roll_rate is None
-                                  else roll_rate, hip_effort=effort[:, :, 0])
+        if law_dt is not None and law_dt <= 0.0:
+            return self.q_ref
+        self.y_inc = level.update(roll, self.dt if law_dt is None else law_dt,
+                                  roll_rate=s.roll_rate if roll_rate is None else roll_rate,
+                                  hip_effort=effort[:, :, 0])
         if level.active.any():
             p = self.params
             self.q_ref, self.reach_clamped = level.joint_targets(self.y_inc, p.foot_x,
@@ -181,12 +190,15 @@ class LandingStepper:
             self._record(self.k)
         self.k += 1
 
-    def run(self, n: int, roll: NDArray | None = None, roll_rate: NDArray | None = None) -> None:
+    def run(self, n: int, roll: NDArray | None = None, roll_rate: NDArray | None = None,
+            law_dt: float | None = None) -> None:
         """n control periods: control(roll, roll_rate) then advance(), n times, as one
         compiled call (rlg_sim.compiled_loop) with no Python per period. roll, roll_rate:
         as control()'s, held over the n periods (an IMU's estimate between its samples);
-        None: the plant's true ones. Not while recording the series (they are kept per
-        period in Python): use control() and advance() then."""
+        None: the plant's true ones. law_dt [s]: None, the law steps every period;
+        otherwise the n periods follow one sample: the law steps by law_dt in the first
+        and holds in the others (control()'s law_dt, then 0). Not while recording the
+        series (they are kept per period in Python): use control() and advance() then."""
         if self._series is not None:
             raise ValueError("run() keeps no series: record=0, or call control() and "
                              "advance() per period")
@@ -204,7 +216,8 @@ class LandingStepper:
             self.detector.loop_state(self.effort, self.dt),
             self.level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref, self.reach_clamped),
             thrust, self.metrics.loop_state(),
-            self.metrics.estimate_loop(roll, roll_rate), self.servos.loop_state())
+            self.metrics.estimate_loop(roll, roll_rate), self.servos.loop_state(),
+            -1.0 if law_dt is None else float(law_dt))
         self.thrust = thrust.thrust.copy()
         self.k += n
         if roll is not None:

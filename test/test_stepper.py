@@ -170,8 +170,18 @@ def test_with_the_imu_in_the_loop_only_the_samples_run_in_python():
                        duration_s=duration)
     assert Counted.calls == round(duration * options["rate_hz"])  # once per sample
     sensor = ImuRollSensor(**options)
-    stepper = LandingStepper(PARAMS)
+    stepper = LandingStepper(PARAMS, record=1)
     for _ in range(int(round(duration / PARAMS.control_dt))):
-        stepper.advance(stepper.control(sensor(stepper.t, stepper.plant), sensor.roll_rate))
+        before = sensor.next_sample_s
+        roll = sensor(stepper.t, stepper.plant)
+        # the law answers each sample, as level_controller does, and holds in between
+        law_dt = sensor.period_s if sensor.next_sample_s != before else 0.0
+        stepper.advance(stepper.control(roll, sensor.roll_rate, law_dt=law_dt))
     _same(fast.metrics, stepper.finish())
     assert "roll_estimate_rms_error_rad" in fast.metrics
+    # levelling, the references change only in the periods that brought a sample
+    ser = stepper.series()
+    changed = np.flatnonzero(np.any(np.diff(ser["q_ref"][:, 0], axis=0) != 0.0, axis=1)) + 1
+    assert len(changed) > 50, len(changed)  # (the law acted)
+    period = round(sensor.period_s / PARAMS.control_dt)
+    assert np.all(changed % period == 0), changed[changed % period != 0][:5]
