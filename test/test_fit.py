@@ -160,16 +160,20 @@ def ax_graph(tmp_path_factory):
 
 def test_fit_recovers_the_ax18a_compliance_slopes_from_a_graph_recording(ax_graph):
     """The slopes are fitted as the slope they act as [ticks], continuous between the
-    register's steps, and written back as the register of the nearest step."""
+    register's steps, and written back as the register of the nearest step; each within
+    10 % and three reported uncertainties (measured: 0.5 % and 0.3 of one, with the
+    finish on the IMU chain, whose level law answers each sample as level_controller
+    does)."""
     out = ax_graph["root"] / "fit"
     res = rlg("fit", str(ax_graph["bag"]), "--config", str(ax_graph["start"]), "--params",
-              ",".join(SLOPES), "--json", "--maxiter", "8", "--imu-runs", "0", "--out",
-              str(out))
+              ",".join(SLOPES), "--json", "--maxiter", "8", "--out", str(out))
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     for key in SLOPES:
         assert doc["initial"][key] == 32.0 and doc["identifiable"][key], key
-        assert abs(doc["fitted"][key] - 64.0) <= 0.10 * 64.0, (key, doc["fitted"])
+        err = abs(doc["fitted"][key] - 64.0)
+        assert err <= 0.10 * 64.0, (key, doc["fitted"])
+        assert err <= 3.0 * doc["uncertainty"][key], (key, doc["fitted"], doc["uncertainty"])
     assert doc["rms_after"]["roll_rad"] * 5 <= doc["rms_before"]["roll_rad"]
     params = load_params(out / "calibrated.yaml")
     assert (params.servo.cw_compliance_slope, params.servo.ccw_compliance_slope) == (64, 64)
