@@ -104,8 +104,16 @@ SLOPE_RANGE_TICKS = (2.0, 128.0)
 SCENARIO_KEYS = ("terrain.slope_rad", "scenario.descent_rate_m_s")
 
 #: The residual [noise scales] of every sample of a candidate that never touches down
-#: within the simulated time: worse than any landing that does.
+#: within the simulated time (or that breaks an ORDERED pair): worse than any landing that
+#: does.
 NO_TOUCHDOWN_RESIDUAL = 1e3
+
+#: Pairs of keys (low, high) whose values the parameter file holds in order (low <= high),
+#: which no single key's range can express: sliding friction is at most sticking friction.
+#: A fitted key's bounds stop at the other's file value; both fitted, a candidate out of
+#: order is as bad as one that never lands (the plant would slide at the static
+#: coefficient, so the cost is flat beyond the diagonal and the search would stray there).
+ORDERED = (("ground.mu_dynamic", "ground.mu_static"),)
 
 
 class FitError(ValueError):
@@ -212,6 +220,31 @@ def parse_keys(specs: Sequence[str], params: Params) -> list[FitKey]:
         out.append(FitKey(key, min(max(x0, lo), hi), lo, hi))
     if not out:
         raise FitError(f"no keys to fit; fittable keys: {fittable_list()}")
+    return _ordered_bounds(out, params)
+
+
+def _ordered_bounds(keys: list[FitKey], params: Params) -> list[FitKey]:
+    """keys with each ORDERED pair's lone fitted key bounded by the other's file value
+    (FitError when that leaves no room, naming both)."""
+    fitted = {k.key for k in keys}
+    out = []
+    for k in keys:
+        lo, hi = k.lo, k.hi
+        for low, high in ORDERED:
+            if k.key == low and high not in fitted:
+                hi = min(hi, float(value_of(params, high)))
+            elif k.key == high and low not in fitted:
+                lo = max(lo, float(value_of(params, low)))
+            else:
+                continue
+            other = high if k.key == low else low
+            if not lo < hi:
+                raise FitError(
+                    f"{k.key}: its bounds [{k.lo:g}, {k.hi:g}] leave no room beside {other} = "
+                    f"{value_of(params, other):g} of the file ({low} <= {high}); fit both "
+                    f"keys, or give bounds on the right side of it")
+        out.append(k if (lo, hi) == (k.lo, k.hi) else FitKey(k.key, min(max(k.initial, lo), hi),
+                                                              lo, hi))
     return out
 
 
@@ -533,10 +566,37 @@ class FitProblem:
                               until_s=self.window[1], sample_periods=self.sample_periods,
                               interval_s=interval)
 
+    def _pairs(self) -> list[tuple[int, int]]:
+        """Columns (low, high) of the ORDERED pairs whose keys are both fitted."""
+        col = {k.key: j for j, k in enumerate(self.keys)}
+        return [(col[lo], col[hi]) for lo, hi in ORDERED if lo in col and hi in col]
+
+    def in_order(self, X: NDArray) -> NDArray:
+        """Which candidates of X (P, K) keep every ORDERED pair in order, (P,) bool."""
+        X = np.atleast_2d(X)
+        ok = np.ones(X.shape[0], dtype=bool)
+        for lo, hi in self._pairs():
+            ok &= X[:, lo] <= X[:, hi]
+        return ok
+
+    def into_order(self, x: NDArray) -> NDArray:
+        """x (K,) with each ORDERED pair put in order: the low key down to the high one
+        (the nearest point of the pair's side of the diagonal along the low key)."""
+        x = np.array(x, dtype=float)
+        for lo, hi in self._pairs():
+            x[lo] = min(x[lo], x[hi])
+        return x
+
     def residuals(self, X: NDArray) -> NDArray:
         """Scaled residuals of every candidate of X (P, K): (P, M), M over landings,
-        signals and channels, each channel's samples in time order (block_sizes)."""
+        signals and channels, each channel's samples in time order (block_sizes); those of
+        a candidate out of ORDERED's order are all NO_TOUCHDOWN_RESIDUAL."""
         X = np.atleast_2d(X)
+        r = self._residuals(X)
+        r[~self.in_order(X)] = NO_TOUCHDOWN_RESIDUAL
+        return r
+
+    def _residuals(self, X: NDArray) -> NDArray:
         return np.concatenate([self.residuals_of(self._aligned(self.simulate(X), X), X.shape[0]),
                                self._alignment_prior(X)], axis=1)
 
@@ -836,7 +896,8 @@ def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray
     for step in range(max(int(steps), 0)):
         if progress is not None:
             progress(0.9 + 0.1 * step / max(steps, 1), "IMU chain")
-        z_new = np.clip(z - np.linalg.pinv(J) @ mean, 0.0, 1.0)
+        z_new = problem.to_z(problem.into_order(problem.to_x(
+            np.clip(z - np.linalg.pinv(J) @ mean, 0.0, 1.0))))
         dz = z_new - z
         if not np.any(dz):
             break

@@ -182,6 +182,71 @@ def test_fit_recovers_the_ax18a_compliance_slopes_from_a_graph_recording(ax_grap
     assert res.returncode == 2 and "servo.model ax18a only" in res.stderr, res.stderr
 
 
+FRICTION = {"ground.mu_static": 0.45, "ground.mu_dynamic": 0.35}  # the file's: 0.6, 0.5
+
+
+@pytest.fixture(scope="module")
+def friction_graph(tmp_path_factory):
+    """One `rlg launch sim` landing on ground of less friction than the file's (the feet
+    slide more), its bag cut to the prototype's topics."""
+    from conftest import _next_domain_id
+
+    root = tmp_path_factory.mktemp("fit_friction")
+    changed = root / "friction.yaml"
+    changed.write_text(set_values(default_config_path().read_text(), "sim_plant", FRICTION,
+                                  note="changed"))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(_next_domain_id()), ROS_LOG_DIR=str(root / "roslog"))
+    graph = root / "graph"
+    res = rlg("launch", "sim", "--config", str(changed), "--out", str(graph), "--duration",
+              "2.6", "--json", "--log-dir", str(root / "logs"), env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return keep_topics(graph / "bag", root / "prototype_bag", PROTOTYPE_TOPICS)
+
+
+def test_fit_recovers_the_ground_friction_from_a_graph_recording(friction_graph):
+    """Both coefficients from the package's file, within 10 % and three reported
+    uncertainties (measured: 1.3 % and 0.6 %, half an uncertainty each), the search kept
+    to sliding friction at most sticking friction."""
+    res = rlg("fit", str(friction_graph), "--params", ",".join(FRICTION), "--json",
+              "--maxiter", "8")
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    for key, true in FRICTION.items():
+        err = abs(doc["fitted"][key] - true)
+        assert doc["identifiable"][key], key
+        assert err <= 0.10 * true, (key, doc["fitted"])
+        assert err <= 3.0 * doc["uncertainty"][key], (key, doc["fitted"], doc["uncertainty"])
+    assert doc["rms_after"]["roll_rad"] * 5 <= doc["rms_before"]["roll_rad"]
+
+
+def test_friction_keys_stay_in_order():
+    """mu_dynamic <= mu_static, which the file's check holds and no key's range can: a
+    lone key's bounds stop at the other's file value (bounds wholly past it are refused,
+    naming both), and with both fitted a candidate out of order costs as much as one that
+    never lands, and the finish's steps are put back in order."""
+    from rlg_sim.fit import NO_TOUCHDOWN_RESIDUAL, FitError, FitProblem, RecordedLanding, parse_keys
+
+    params = load_params()  # mu_static 0.6, mu_dynamic 0.5
+    (dyn,) = parse_keys(["ground.mu_dynamic"], params)
+    assert (dyn.lo, dyn.hi) == (0.25, 0.6)  # [x0 / 2, x0 * 2] cut at mu_static
+    (sta,) = parse_keys(["ground.mu_static"], params)
+    assert (sta.lo, sta.hi) == (0.5, 1.2)
+    with pytest.raises(FitError, match="ground.mu_dynamic.*ground.mu_static = 0.6"):
+        parse_keys(["ground.mu_dynamic=0.7:0.9"], params)
+    keys = parse_keys(["ground.mu_static", "ground.mu_dynamic"], params)
+    assert [(k.lo, k.hi) for k in keys] == [(0.3, 1.2), (0.25, 1.0)]  # both free
+    t = np.arange(-0.05, 0.3, 0.005)
+    rec = RecordedLanding("flat", t, np.zeros(len(t)), np.zeros((len(t), 4)),
+                          np.zeros((len(t), 4)))
+    prob = FitProblem([rec], [params], keys, (-0.05, 0.25), {
+        "roll_rad": 0.01, "joint_position_rad": 0.01, "effort_nm": 0.1})
+    r = prob.residuals(np.array([[0.5, 0.4], [0.4, 0.5]]))
+    assert np.all(r[1] == NO_TOUCHDOWN_RESIDUAL) and np.all(np.abs(r[0]) < NO_TOUCHDOWN_RESIDUAL)
+    assert prob.into_order(np.array([0.4, 0.5])).tolist() == [0.4, 0.4]
+    assert prob.into_order(np.array([0.5, 0.4])).tolist() == [0.5, 0.4]
+
+
 GROUND = "ground.stiffness_n_m,ground.damping_n_s_m"
 
 
