@@ -324,3 +324,24 @@ def node_values(path: str | Path | None, node: str) -> dict[str, Any]:
     flat = load_flat(where)
     shared = {d.key: flat[("/**", d.key)] for d in node_params(node) if d.section == "/**"}
     return {**section_values(where, node), **shared}
+
+
+def load_model_params(path: str | Path | None = None) -> Any:
+    """The model's parameters of the file at `path` (rlg_sim.params.load_params; None: the
+    package's prototype file) with the servo calibration its servo_bridge section gives the
+    prototype's joints (zero_offsets_rad, directions; validated), so that the AX-18A model
+    quantises on the prototype's position grid as sim_plant does. A file whose
+    servo_bridge section sets no zero_offsets_rad (a run directory's params.yaml, a file
+    for the model only) leaves the model's own grid. Raises ConfigError naming the key."""
+    from dataclasses import replace
+
+    from rlg_sim.params import load_params
+
+    params = load_params(path)
+    sections = read_sections(path if path is not None else default_config_path())
+    if "zero_offsets_rad" not in sections.get("servo_bridge", {}):
+        return params
+    bridge = section_values(path, "servo_bridge", sections)
+    return replace(params, servo_calibration=(
+        tuple(float(v) for v in bridge["zero_offsets_rad"]),
+        tuple(float(v) for v in bridge["directions"])))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -184,7 +184,14 @@ class ScenarioParams:
 
 @dataclass(frozen=True)
 class Params:
-    """The whole parameter set; `flat` keeps the validated file values for overrides."""
+    """The whole parameter set; `flat` keeps the validated file values for overrides.
+
+    servo_calibration: how the joints sit on their servos, (zero offsets [rad], directions)
+    per joint (4,) each, joint = direction (servo angle - offset): the AX-18A model's
+    position grid, as the file's servo_bridge section sets the prototype's (a node's key,
+    so the shell reads it: rlg_nodes.node_params.load_model_params); None: each servo
+    centred on the descent posture.
+    """
 
     leg: LegParams
     base: BaseParams
@@ -202,6 +209,7 @@ class Params:
     envelope: EnvelopeParams = EnvelopeParams()
     servo: ServoParams = ServoParams()
     flat: Mapping[tuple[str, str], Any] = field(repr=False, compare=False, default_factory=dict)
+    servo_calibration: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     @property
     def control_dt(self) -> float:
@@ -212,14 +220,16 @@ class Params:
         return self.control_dt / self.physics_substeps
 
     def with_overrides(self, values: Mapping[str, Any]) -> Params:
-        """A copy with some file keys replaced, e.g. {"terrain.slope_rad": 0.1}; validated."""
+        """A copy with some file keys replaced, e.g. {"terrain.slope_rad": 0.1}; validated.
+        The servo calibration is kept."""
         flat = dict(self.flat)
         for key, value in values.items():
             matches = [name for name in flat if name[1] == key]
             if not matches:
                 raise ConfigError(f"unknown parameter {key!r}")
             flat[matches[0]] = value
-        return _checked(from_flat(validate_model_values(flat)))
+        return replace(_checked(from_flat(validate_model_values(flat))),
+                       servo_calibration=self.servo_calibration)
 
 
 def from_flat(v: Mapping[tuple[str, str], Any]) -> Params:

@@ -192,9 +192,12 @@ class Plant:
                  servo_calibration: tuple[NDArray, NDArray] | None = None) -> None:
         """servo_calibration: (zero offsets [rad], directions) per joint (4,) each, joint =
         direction (servo - offset), for the AX-18A model's tick grid (servo_bridge's
-        calibration); default: each servo centred on the descent posture, the right leg's
-        servos mirrored (as config/prototype.yaml mounts them)."""
+        calibration); default: params.servo_calibration, or without one each servo centred
+        on the descent posture, the right leg's servos mirrored (as config/prototype.yaml
+        mounts them)."""
         self.params = params
+        if servo_calibration is None:
+            servo_calibration = params.servo_calibration
         if terrain is None:
             terrain = terrain_from_params(params.terrain, batch)
         self.terrain = terrain

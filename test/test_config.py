@@ -107,3 +107,30 @@ def test_keys_every_node_takes_may_go_in_the_shared_section(tmp_path):
     path = _write(tmp_path, lambda d: d["/**"]["ros__parameters"].update(executor="multi"))
     with pytest.raises(ConfigError, match=r"executor = 'multi': expected one of events, single"):
         load_params(path)
+
+
+def test_the_models_servo_grid_is_the_files_servo_calibration(tmp_path):
+    """load_model_params: the servo_bridge section's zero offsets and directions become the
+    AX-18A model's position grid (the plant's, kept through overrides); a file that sets
+    none leaves the model's own (centred on the descent posture); a bad one is refused
+    naming the key."""
+    from rlg_nodes.node_params import load_model_params
+    from rlg_sim.plant import Plant
+
+    params = load_model_params(None)
+    assert params.servo_calibration == ((-2.58, 1.29, 2.58, -1.29), (1.0, 1.0, -1.0, -1.0))
+    moved = params.with_overrides({"ground.stiffness_n_m": 2000.0})
+    assert moved.servo_calibration == params.servo_calibration
+    assert Plant(moved).servos.settings.offset.tolist() == [-2.58, 1.29, 2.58, -1.29]
+    doc = yaml.safe_load(default_config_path().read_text())
+    del doc["servo_bridge"]["ros__parameters"]["zero_offsets_rad"]
+    path = tmp_path / "no_offsets.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    own = load_model_params(path)
+    assert own.servo_calibration is None
+    centred = Plant(own).servos.settings.offset
+    assert centred[0] == pytest.approx(-Plant(own).posture_angles()[0]) and centred[0] != -2.58
+    doc["servo_bridge"]["ros__parameters"]["zero_offsets_rad"] = [0.0, 0.0, 9.0, 0.0]
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError, match="zero_offsets_rad"):
+        load_model_params(path)

@@ -9,6 +9,7 @@ filter in the loop); the fits start from the package's file.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -180,6 +181,37 @@ def test_fit_recovers_the_ax18a_compliance_slopes_from_a_graph_recording(ax_grap
     # with the PID servo model the slopes change nothing: refused, naming why
     res = rlg("fit", str(ax_graph["bag"]), "--params", SLOPES[0])
     assert res.returncode == 2 and "servo.model ax18a only" in res.stderr, res.stderr
+
+
+def test_rlg_sim_lands_as_the_graph_with_the_ax18a(ax_graph):
+    """The headless loop is the graph's: `rlg sim` of the same file follows the graph's true
+    roll (sim/base_pose) through the landing within 2e-4 rad RMS (measured: 4e-5). That
+    needs its level law to answer each IMU sample once, as level_controller does, and its
+    AX-18A model to quantise on the file's servo calibration, as sim_plant's does (with
+    neither: 5e-3 rad RMS, 1.5e-2 at most)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    truth = []
+    for topic, msgtype, _, raw in iter_messages(ax_graph["root"] / "graph" / "bag"):
+        if topic.endswith("sim/base_pose"):
+            m = store.deserialize_cdr(raw, msgtype)
+            q = m.pose.orientation
+            truth.append((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                          2.0 * math.atan2(q.x, q.w)))
+    truth = np.array(truth)
+    run = ax_graph["root"] / "headless"
+    res = rlg("sim", "--config", str(ax_graph["root"] / "ax_changed.yaml"), "--out", str(run),
+              "--duration", "2.6")
+    assert res.returncode == 0, res.stderr
+    with open(run / "landing.csv") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t_s"]) for r in rows])
+    roll = np.array([float(r["roll_rad"]) for r in rows])
+    during = (truth[:, 0] > 0.9) & (truth[:, 0] < t[-1])  # from before the touchdown on
+    assert np.ptp(truth[during, 1]) > 0.1  # (the landing tilts the base)
+    diff = np.interp(truth[during, 0], t, roll) - truth[during, 1]
+    assert np.sqrt(np.mean(diff ** 2)) < 2e-4, (np.sqrt(np.mean(diff ** 2)), np.abs(diff).max())
 
 
 FRICTION = {"ground.mu_static": 0.45, "ground.mu_dynamic": 0.35}  # the file's: 0.6, 0.5

@@ -96,10 +96,11 @@ def _print_report(rep: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rlg_nodes.node_params import load_model_params
     from rlg_sim.campaign import DEFAULT_CHUNK, prepare, run_campaign
     from rlg_sim.campaign_spec import SpecError, load_spec
     from rlg_sim.campaign_stats import report
-    from rlg_sim.params import load_params, save_params
+    from rlg_sim.params import save_params
 
     from .sweep import ProgressBar
 
@@ -127,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--workers {workers}: expected at least 1")
     try:
         spec = load_spec(spec_path)
-        params = load_params(config)
+        params = load_model_params(config)
         campaign = prepare(
             params, spec,
             args.samples if args.samples is not None else manifest.get("samples", 1000),

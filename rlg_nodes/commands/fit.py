@@ -243,16 +243,16 @@ class _Progress:
 def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, default_labels
     from rlg_nodes.bags.runs import classify
+    from rlg_nodes.node_params import load_model_params
     from rlg_sim.config import ConfigError, default_config_path
     from rlg_sim.fit import FitError, fit, parse_keys, parse_window
-    from rlg_sim.params import load_params
 
     def fail(msg: str) -> int:
         print(f"rlg fit: {msg}", file=sys.stderr)
         return 2
 
     try:
-        params = load_params(args.config)
+        params = load_model_params(args.config)
         keys = parse_keys([s for s in args.params.split(",") if s.strip()], params)
         window = parse_window(args.window)
         if args.maxiter < 1:

@@ -132,15 +132,15 @@ def _print_summary(s: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rlg_nodes.node_params import load_model_params
     from rlg_sim.landing import run_landing
-    from rlg_sim.params import load_params
 
     if args.animate and args.out is None:
         print("rlg sim: --animate writes landing.gif into the --out directory: give --out DIR",
               file=sys.stderr)
         return 2
     try:
-        params = load_params(args.config)
+        params = load_model_params(args.config)
         overrides = _overrides(args)
         if overrides:
             params = params.with_overrides(overrides)

@@ -137,11 +137,11 @@ def _print_report(doc: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_sim.params import load_params
+    from rlg_nodes.node_params import load_model_params
     from rlg_sim.sweep import SweepSpec, envelope_report, expand_grid, run_sweep
 
     try:
-        params = load_params(args.config)
+        params = load_model_params(args.config)
     except ConfigError as exc:
         print(f"rlg sweep: {exc}", file=sys.stderr)
         return 2
