@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .ax18a import effective_slope
-from .batch_inputs import batch_inputs
+from .batch_inputs import batch_inputs, entry_values
 from .config import ConfigError
 from .param_table import MODEL
 from .params import Params
@@ -110,9 +110,11 @@ NO_TOUCHDOWN_RESIDUAL = 1e3
 
 #: Pairs of keys (low, high) whose values the parameter file holds in order (low <= high),
 #: which no single key's range can express: sliding friction is at most sticking friction.
-#: A fitted key's bounds stop at the other's file value; both fitted, a candidate out of
-#: order is as bad as one that never lands (the plant would slide at the static
-#: coefficient, so the cost is flat beyond the diagonal and the search would stray there).
+#: A batch lowers the low one to the high one (rlg_sim.batch_inputs.entry_values), so the
+#: cost is flat past the diagonal and the search would stray there: the low key fitted
+#: alone is bounded by the high one's file value (the high one alone brings the low one at
+#: the file's ratio); both fitted, a candidate out of order is as bad as one that never
+#: lands.
 ORDERED = (("ground.mu_dynamic", "ground.mu_static"),)
 
 
@@ -224,27 +226,21 @@ def parse_keys(specs: Sequence[str], params: Params) -> list[FitKey]:
 
 
 def _ordered_bounds(keys: list[FitKey], params: Params) -> list[FitKey]:
-    """keys with each ORDERED pair's lone fitted key bounded by the other's file value
-    (FitError when that leaves no room, naming both)."""
+    """keys with each ORDERED pair's low key, fitted without its high one, bounded by the
+    high one's file value (FitError when that leaves no room, naming both)."""
     fitted = {k.key for k in keys}
     out = []
     for k in keys:
-        lo, hi = k.lo, k.hi
+        hi = k.hi
         for low, high in ORDERED:
             if k.key == low and high not in fitted:
                 hi = min(hi, float(value_of(params, high)))
-            elif k.key == high and low not in fitted:
-                lo = max(lo, float(value_of(params, low)))
-            else:
-                continue
-            other = high if k.key == low else low
-            if not lo < hi:
-                raise FitError(
-                    f"{k.key}: its bounds [{k.lo:g}, {k.hi:g}] leave no room beside {other} = "
-                    f"{value_of(params, other):g} of the file ({low} <= {high}); fit both "
-                    f"keys, or give bounds on the right side of it")
-        out.append(k if (lo, hi) == (k.lo, k.hi) else FitKey(k.key, min(max(k.initial, lo), hi),
-                                                              lo, hi))
+                if not k.lo < hi:
+                    raise FitError(
+                        f"{k.key}: its bounds [{k.lo:g}, {k.hi:g}] lie above {high} = "
+                        f"{value_of(params, high):g} of the file (expected {low} <= {high});"
+                        f" fit both keys, or give bounds below it")
+        out.append(k if hi == k.hi else FitKey(k.key, min(k.initial, hi), k.lo, hi))
     return out
 
 
@@ -260,10 +256,14 @@ def file_value(key: str, value: float) -> float | int:
 def model_inputs(params: Params, values: Mapping[str, float]) -> tuple[Params, Any]:
     """The parameters and conditions (rlg_sim.conditions.Conditions, batch 1) one landing
     of `values` (key -> value, fitted keys) runs with: the compliance slopes continuous in
-    the conditions, every other key in the parameters."""
+    the conditions, every other key in the parameters, with what they imply as a batch
+    takes them (entry_values: a static friction alone brings the dynamic one at the file's
+    ratio)."""
     from .conditions import Conditions
 
-    prm = params.with_overrides({k: v for k, v in values.items() if k not in SERVO_SLOPES})
+    implied = entry_values(params, {k: np.array([float(v)]) for k, v in values.items()
+                                    if k not in SERVO_SLOPES})
+    prm = params.with_overrides({k: float(v[0]) for k, v in implied.items()})
     cond = Conditions.from_params(prm, 1)
     set_slopes(cond, values)
     return prm, cond

@@ -250,20 +250,39 @@ def test_fit_recovers_the_ground_friction_from_a_graph_recording(friction_graph)
         assert err <= 0.10 * true, (key, doc["fitted"])
         assert err <= 3.0 * doc["uncertainty"][key], (key, doc["fitted"], doc["uncertainty"])
     assert doc["rms_after"]["roll_rad"] * 5 <= doc["rms_before"]["roll_rad"]
+    # mu_static alone: the calibrated file holds the dynamic coefficient the model ran with
+    out = friction_graph.parent / "fit_static"
+    res = rlg("fit", str(friction_graph), "--params", "ground.mu_static", "--json",
+              "--maxiter", "3", "--imu-runs", "0", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    mu_s = json.loads(res.stdout)["fitted"]["ground.mu_static"]
+    ground = load_params(out / "calibrated.yaml").ground
+    assert ground.mu_s == pytest.approx(mu_s, rel=1e-5) and mu_s < 0.5  # (under the file's mu_d)
+    assert ground.mu_d == pytest.approx(mu_s * 0.5 / 0.6, rel=1e-5)
 
 
 def test_friction_keys_stay_in_order():
-    """mu_dynamic <= mu_static, which the file's check holds and no key's range can: a
-    lone key's bounds stop at the other's file value (bounds wholly past it are refused,
-    naming both), and with both fitted a candidate out of order costs as much as one that
-    never lands, and the finish's steps are put back in order."""
-    from rlg_sim.fit import NO_TOUCHDOWN_RESIDUAL, FitError, FitProblem, RecordedLanding, parse_keys
+    """mu_dynamic <= mu_static, which the file's check holds and no key's range can: a lone
+    mu_dynamic's bounds stop at the file's mu_static (bounds wholly past it are refused,
+    naming both); a lone mu_static brings mu_dynamic at the file's ratio, in the batch and
+    in the finish's landings alike; with both fitted a candidate out of order costs as much
+    as one that never lands, and the finish's steps are put back in order."""
+    from rlg_sim.fit import (
+        NO_TOUCHDOWN_RESIDUAL,
+        FitError,
+        FitProblem,
+        RecordedLanding,
+        model_inputs,
+        parse_keys,
+    )
 
     params = load_params()  # mu_static 0.6, mu_dynamic 0.5
     (dyn,) = parse_keys(["ground.mu_dynamic"], params)
     assert (dyn.lo, dyn.hi) == (0.25, 0.6)  # [x0 / 2, x0 * 2] cut at mu_static
     (sta,) = parse_keys(["ground.mu_static"], params)
-    assert (sta.lo, sta.hi) == (0.5, 1.2)
+    assert (sta.lo, sta.hi) == (0.3, 1.2)
+    low, _ = model_inputs(params, {"ground.mu_static": 0.42})
+    assert (low.ground.mu_s, low.ground.mu_d) == pytest.approx((0.42, 0.35))
     with pytest.raises(FitError, match="ground.mu_dynamic.*ground.mu_static = 0.6"):
         parse_keys(["ground.mu_dynamic=0.7:0.9"], params)
     keys = parse_keys(["ground.mu_static", "ground.mu_dynamic"], params)

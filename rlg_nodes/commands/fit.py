@@ -175,9 +175,10 @@ def _write_out(out: Path, result, params, config: Path, landings, traces, data_n
                doc: dict) -> list[Path]:
     """calibrated.yaml (the file with the fitted values, each marked), fit.json and
     Figures 5-7 per landing (recorded, model before, model after)."""
+    from rlg_sim.batch_inputs import entry_values
     from rlg_sim.config_edit import set_values
     from rlg_sim.figures import TIME_FROM_TOUCHDOWN, write_figures
-    from rlg_sim.fit import file_value
+    from rlg_sim.fit import SERVO_SLOPES, file_value, value_of
     from rlg_sim.param_table import MODEL
     from rlg_sim.params import load_params
 
@@ -194,6 +195,13 @@ def _write_out(out: Path, result, params, config: Path, landings, traces, data_n
             held if isinstance(held, int) else float(f"{held:.6g}"))
     for section, values in by_section.items():
         text = set_values(text, section, values, note=note)
+    # what the fitted values imply, as the model ran them (a static friction alone: the
+    # dynamic one at the file's ratio), so that the file holds the landing that was fitted
+    implied = entry_values(params, {k: [v] for k, v in fitted.items() if k not in SERVO_SLOPES})
+    for key, value in implied.items():
+        if key not in fitted and float(value[0]) != float(value_of(params, key)):
+            text = set_values(text, section_of[key], {key: float(f"{float(value[0]):.6g}")},
+                              note=f"implied by the fitted values ({note})")
     cal = out / "calibrated.yaml"
     cal.write_text(text)
     load_params(cal)  # the file loads as it is written
