@@ -121,9 +121,12 @@ def test_landing_through_servo_bridge_on_the_emulated_servos(ros_env, tmp_path, 
         # in sim time; the tip-over limit is what this bounds)
         assert max(roll) < math.degrees(P.scenario.tip_over_roll)
         # ... and the controller's commands reached the plant through the bridge: the uphill
-        # leg is shorter than the downhill one by about the slope under the stance.
+        # leg is shorter than the downhill one, on the way to the slope under the stance
+        # (42 mm levelled). Not more than 20 mm asked: with the AX-18A's factory slopes the
+        # gear levels 2.7 s after touchdown, after this check, and how far it has got by
+        # then depends on the bridge's timing (28-30 mm measured on loaded runs).
         length = leg_vertical_length(np.array(seen["q"][-1]).reshape(2, 2), P.leg)
-        assert length[1] - length[0] > 0.03
+        assert length[1] - length[0] > 0.02
         assert all(p.poll() is None for p in procs)
     finally:
         client.close()
