@@ -655,8 +655,23 @@ class FitProblem:
             out += [n] * sum(lnd.signals()[name].shape[1] for name in SIGNALS)
         return out + [1] * len(self._half_intervals())  # (the alignments' prior)
 
+    def rms_of(self, R: NDArray) -> dict[str, float]:
+        """Per signal, the RMS [its unit] of scaled residual rows R (N, M) (residuals()' or
+        residuals_imu()'s layout: block_sizes), over the rows and every landing's window."""
+        R = np.atleast_2d(R)
+        sq: dict[str, list[NDArray]] = {name: [] for name in SIGNALS}
+        at = 0
+        for lnd in self.landings:
+            n = len(_windowed(lnd, self.window))
+            for name in SIGNALS:
+                width = n * lnd.signals()[name].shape[1]
+                sq[name].append((R[:, at:at + width] * self.scales[name]).ravel() ** 2)
+                at += width
+        return {name: float(np.sqrt(np.mean(np.concatenate(v)))) for name, v in sq.items()}
+
     def rms(self, x: NDArray) -> dict[str, float]:
-        """Per signal, the RMS of the residual [its unit] over every landing's window."""
+        """Per signal, the RMS of the residual [its unit] over every landing's window, the
+        model on the true roll."""
         batch = self._aligned(self.simulate(np.atleast_2d(x)), np.atleast_2d(x))
         sq = {name: [] for name in SIGNALS}
         for l_i, lnd in enumerate(self.landings):
@@ -785,8 +800,9 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
     an impact. From the search's optimum, `imu_steps` Gauss-Newton steps on the residuals
     of the IMU chain in the loop (each landing run `imu_runs` times, i = run L + landing,
     their mean; from the search's Jacobian, smooth where the chain's sampled residuals are
-    not), see _imu_chain_refine. None: the true-roll optimum and its statistical
-    uncertainty.
+    not), see _imu_chain_refine; the RMS residuals before and after are then the chains'
+    (at the initial values and at the kept step). None: the true-roll optimum, its
+    statistical uncertainty and its RMS residuals on the true roll.
     progress(fraction, stage) reports as it goes.
     """
     from scipy.optimize import differential_evolution, least_squares
@@ -807,7 +823,9 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
     z0 = problem.to_z(x0)
     n_k = len(x0)  # the keys and each landing's alignment
     r0 = problem.residuals(x0[None])[0]
-    rms_before = problem.rms(x0)
+    # before and after on the model the fit ends on: the IMU chain when it finishes there
+    rms_before = (problem.rms(x0) if imu_sensor is None else
+                  problem.rms_of(_chain_residuals(problem, x0, imu_sensor, imu_runs)))
 
     def cost(zt: NDArray) -> NDArray:  # (K, S) -> (S,): scipy's vectorised layout
         r = problem.residuals(problem.to_x(zt.T))
@@ -853,9 +871,11 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
     sigma, ok = uncertainty_from_jacobian(J, r, span, problem.block_sizes())
     x_fit = problem.to_x(z_fit)
     if imu_sensor is not None:
-        x_fit, sigma, ok = _imu_chain_refine(problem, x_fit, J, span, imu_sensor, imu_runs,
-                                             imu_steps, progress)
-    rms_after = problem.rms(x_fit)
+        x_fit, sigma, ok, R = _imu_chain_refine(problem, x_fit, J, span, imu_sensor, imu_runs,
+                                                imu_steps, progress)
+        rms_after = problem.rms_of(R)
+    else:
+        rms_after = problem.rms(x_fit)
     if progress is not None:
         progress(1.0, "done")
     k = len(keys)
@@ -867,7 +887,7 @@ def fit(landings: Sequence[RecordedLanding], params: Params, keys: Sequence[FitK
 def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray,
                       imu_sensor: Callable[[int, float], Any], runs: int, steps: int,
                       progress: Callable[[float, str], None] | None
-                      ) -> tuple[NDArray, NDArray, NDArray]:
+                      ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Gauss-Newton steps z <- z - J^+ mean_k r_k(z) (inside the unit box) on the residuals
     r_k of the IMU chain in the loop, J starting as the true-roll Jacobian of the search's
     optimum x (the unit box's coordinates, span = hi - lo) and updated along each step
@@ -879,16 +899,14 @@ def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray
     fitted values move the impact across a sample. Returns x, the 1-sigma uncertainty and
     identifiability: the statistical one of the mean residual (on the search's Jacobian),
     the spread of what each chain alone would move x by (-J^+ (r_k - mean r)), standing
-    for the recording's own noise and phase, and the correction itself (x's move).
+    for the recording's own noise and phase, and the correction itself (x's move); and the
+    kept step's chains' residuals (runs, M).
     """
-    n_l = len(problem.landings)
     runs = max(int(runs), 1)
     z = problem.to_z(x)
 
     def residuals(z: NDArray) -> NDArray:
-        x = problem.to_x(z)
-        return np.array([problem.residuals_imu(
-            x, lambda l_i, k=k: imu_sensor(k * n_l + l_i, k / runs)) for k in range(runs)])
+        return _chain_residuals(problem, problem.to_x(z), imu_sensor, runs)
 
     R = residuals(z)
     mean = R.mean(axis=0)
@@ -919,4 +937,14 @@ def _imu_chain_refine(problem: FitProblem, x: NDArray, J: NDArray, span: NDArray
     x_end = problem.to_x(z)
     sigma = np.sqrt(np.where(np.isfinite(sigma), sigma, 0.0) ** 2 + (x_end - x) ** 2)
     ok &= sigma <= 0.5 * span
-    return x_end, np.where(ok, sigma, np.inf), ok
+    return x_end, np.where(ok, sigma, np.inf), ok, R
+
+
+def _chain_residuals(problem: FitProblem, x: NDArray, imu_sensor: Callable[[int, float], Any],
+                     runs: int) -> NDArray:
+    """The scaled residuals (runs, M) of x on `runs` IMU chains: chain k with sensors
+    imu_sensor(k L + landing, k / runs), its own noise and sampling phase."""
+    n_l = len(problem.landings)
+    runs = max(int(runs), 1)
+    return np.array([problem.residuals_imu(
+        x, lambda l_i, k=k: imu_sensor(k * n_l + l_i, k / runs)) for k in range(runs)])

@@ -4,7 +4,8 @@ A control period (default 1 ms) is two calls:
 
 - `control(roll)`: the controller's half: touchdown detection from the joint efforts, the
   level law once touchdown is detected, and its foot targets turned into joint references
-  (q_ref) by the inverse kinematics;
+  (q_ref) by the inverse kinematics (every period; with a sampled roll, once per sample,
+  as the level_controller node runs it: `law_dt`);
 - `advance(q_ref)`: the gear's half: the joint servos' integrators and reference rate, the
   rotor thrust, `physics_substeps` plant steps, and the streaming metrics on the state at
   the end of the period (and a row of the series, when recording).

@@ -516,3 +516,9 @@ def test_the_fit_finds_a_recordings_alignment_within_its_sample_interval():
     # the shift's prior residual, last: the shift over a uniform phase's spread, T / sqrt 12
     prior = got.problem.residuals(np.array([[1500.0, 0.001]]))[0, -1]
     assert prior == pytest.approx(0.001 / (0.005 / math.sqrt(12.0)), rel=1e-3)
+    # the RMS per signal [unit] read back from scaled residual rows (how a fit that finishes
+    # on the IMU chain reports its chains') is the one of the landing itself
+    x = np.array([1450.0, 0.001])
+    assert got.problem.rms_of(got.problem.residuals(x[None])) == pytest.approx(
+        got.problem.rms(x), rel=1e-9)
+    assert got.problem.rms(x)["roll_rad"] > 0

@@ -145,9 +145,11 @@ def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
     return RecordedLanding(label, trace.t, trace.roll, trace.q, trace.tau, scenario)
 
 
-def _model_trace(params, values: dict[str, float], landing, label: str):
-    """Trace of the model's landing (rlg sim's recorded true-roll loop) with `values` and
-    the landing's scenario, aligned at its detected touchdown; None if it never touches."""
+def _model_trace(params, values: dict[str, float], landing, label: str, sensor=None):
+    """Trace of the model's landing (rlg sim's recorded loop, on `sensor`'s roll, as the
+    fit finished, or None: on the true roll) with `values` and the landing's scenario,
+    aligned at its detected touchdown; its roll is the one the controller saw, as a
+    recording's; None if it never touches."""
     import numpy as np
 
     from rlg_sim.figures import trace_from_series
@@ -157,7 +159,7 @@ def _model_trace(params, values: dict[str, float], landing, label: str):
 
     own = {k: v for k, v in landing.scenario.items() if k not in values}
     prm, cond = model_inputs(params, {**own, **values})
-    run = run_landing(prm, record=True, conditions=cond)
+    run = run_landing(prm, record=True, conditions=cond, roll_sensor=sensor)
     # aligned as the fit aligns it against this recording
     td = float(model_touchdown(Plant(prm, conditions=cond), run.series,
                                landing.sample_interval_s)[0])
@@ -165,6 +167,7 @@ def _model_trace(params, values: dict[str, float], landing, label: str):
         return None
     series = dict(run.series)
     series["tau"] = series["effort"]
+    series["roll"] = series["roll_measured"]
     tr = trace_from_series(series, label, td)
     tr.t = tr.t - td
     tr.touchdown_s = 0.0
@@ -172,9 +175,10 @@ def _model_trace(params, values: dict[str, float], landing, label: str):
 
 
 def _write_out(out: Path, result, params, config: Path, landings, traces, data_names,
-               doc: dict) -> list[Path]:
+               doc: dict, sensor=None) -> list[Path]:
     """calibrated.yaml (the file with the fitted values, each marked), fit.json and
-    Figures 5-7 per landing (recorded, model before, model after)."""
+    Figures 5-7 per landing (recorded, model before, model after; the model on a fresh
+    sensor() roll when given, else on the true roll)."""
     from rlg_sim.batch_inputs import entry_values
     from rlg_sim.config_edit import set_values
     from rlg_sim.figures import TIME_FROM_TOUCHDOWN, write_figures
@@ -211,7 +215,8 @@ def _write_out(out: Path, result, params, config: Path, landings, traces, data_n
     for k, (lnd, trace) in enumerate(zip(landings, traces, strict=True)):
         overlay = [trace]
         for name, values in (("model before", initial), ("model after", fitted)):
-            tr = _model_trace(params, values, lnd, name)
+            tr = _model_trace(params, values, lnd, name,
+                              None if sensor is None else sensor())
             if tr is not None:
                 overlay.append(tr)
         where = out if len(landings) == 1 else out / f"{k + 1}_{lnd.label.replace('/', '_')}"
@@ -325,7 +330,8 @@ def run(args: argparse.Namespace) -> int:
         config = args.config if args.config is not None else default_config_path()
         try:
             files = _write_out(args.out, result, params, Path(config), landings, traces_in,
-                               names, full)
+                               names, full, (lambda: imu_sensor(0, 0.0)) if args.imu_runs
+                               else None)
         except (OSError, ConfigError) as exc:
             return fail(f"{args.out}: {exc}")
     if args.json:
