@@ -56,13 +56,25 @@ def keep_topics(src: Path, dst: Path, wanted: tuple[str, ...]) -> Path:
     return dst
 
 
+def record_graph(root: Path, config: Path) -> Path:
+    """A 2.6 s `rlg launch sim --config config` landing into root/graph (a domain of its
+    own), its bag cut to the prototype's topics: root/prototype_bag, returned."""
+    from conftest import _next_domain_id
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(_next_domain_id()), ROS_LOG_DIR=str(root / "roslog"))
+    graph = root / "graph"
+    res = rlg("launch", "sim", "--config", str(config), "--out", str(graph), "--duration",
+              "2.6", "--json", "--log-dir", str(root / "logs"), env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return keep_topics(graph / "bag", root / "prototype_bag", PROTOTYPE_TOPICS)
+
+
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
     """The changed file, a graph recording with the prototype's topics only, and two
     `rlg sim --out` runs of the changed ground: A at the file's 12 degrees and 0.5 m/s,
     B at 6 degrees and 0.35 m/s (held out)."""
-    from conftest import _next_domain_id
-
     root = tmp_path_factory.mktemp("fit")
     text = set_values(default_config_path().read_text(), "sim_plant", TRUE, note="changed")
     changed = root / "changed.yaml"
@@ -70,21 +82,14 @@ def data(tmp_path_factory):
     ground_only = root / "ground.yaml"
     ground_only.write_text(set_values(default_config_path().read_text(), "sim_plant", {
         k: v for k, v in TRUE.items() if k.startswith("ground.")}, note="changed"))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(_next_domain_id()),
-               ROS_LOG_DIR=str(root / "roslog"))
-    graph = root / "graph"
-    res = rlg("launch", "sim", "--config", str(changed), "--out", str(graph), "--duration",
-              "2.6", "--json", "--log-dir", str(root / "logs"), env=env)
-    assert res.returncode == 0, res.stderr[-3000:]
-    bag = keep_topics(graph / "bag", root / "prototype_bag", PROTOTYPE_TOPICS)
+    bag = record_graph(root, changed)
     runs = {}
     for name, extra in (("A", []), ("B", ["--slope", "6", "--descent-rate", "0.35"])):
         runs[name] = root / name
         res = rlg("sim", "--config", str(ground_only), "--out", str(runs[name]),
                   "--duration", "2.8", *extra)
         assert res.returncode == 0, res.stderr
-    return {"root": root, "bag": bag, "runs": runs, "graph_bag": graph / "bag"}
+    return {"root": root, "bag": bag, "runs": runs, "graph_bag": root / "graph" / "bag"}
 
 
 def test_the_bag_holds_only_what_the_prototype_records(data):
@@ -140,8 +145,6 @@ def ax_graph(tmp_path_factory):
     """One `rlg launch sim` landing with the AX-18A servo model and both compliance slope
     registers at 64 (the factory's: 32), its bag cut to the prototype's topics, and the
     package's file with the AX-18A model (the fit's start)."""
-    from conftest import _next_domain_id
-
     root = tmp_path_factory.mktemp("fit_ax")
     ax = set_values(default_config_path().read_text(), "/**", {"servo.model": "ax18a"},
                     note="the prototype's servos")
@@ -149,14 +152,7 @@ def ax_graph(tmp_path_factory):
     start.write_text(ax)
     changed = root / "ax_changed.yaml"
     changed.write_text(set_values(ax, "/**", dict.fromkeys(SLOPES, 64), note="changed"))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(_next_domain_id()), ROS_LOG_DIR=str(root / "roslog"))
-    graph = root / "graph"
-    res = rlg("launch", "sim", "--config", str(changed), "--out", str(graph), "--duration",
-              "2.6", "--json", "--log-dir", str(root / "logs"), env=env)
-    assert res.returncode == 0, res.stderr[-3000:]
-    return {"root": root, "start": start,
-            "bag": keep_topics(graph / "bag", root / "prototype_bag", PROTOTYPE_TOPICS)}
+    return {"root": root, "start": start, "bag": record_graph(root, changed)}
 
 
 def test_fit_recovers_the_ax18a_compliance_slopes_from_a_graph_recording(ax_graph):
@@ -221,19 +217,11 @@ FRICTION = {"ground.mu_static": 0.45, "ground.mu_dynamic": 0.35}  # the file's: 
 def friction_graph(tmp_path_factory):
     """One `rlg launch sim` landing on ground of less friction than the file's (the feet
     slide more), its bag cut to the prototype's topics."""
-    from conftest import _next_domain_id
-
     root = tmp_path_factory.mktemp("fit_friction")
     changed = root / "friction.yaml"
     changed.write_text(set_values(default_config_path().read_text(), "sim_plant", FRICTION,
                                   note="changed"))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(_next_domain_id()), ROS_LOG_DIR=str(root / "roslog"))
-    graph = root / "graph"
-    res = rlg("launch", "sim", "--config", str(changed), "--out", str(graph), "--duration",
-              "2.6", "--json", "--log-dir", str(root / "logs"), env=env)
-    assert res.returncode == 0, res.stderr[-3000:]
-    return keep_topics(graph / "bag", root / "prototype_bag", PROTOTYPE_TOPICS)
+    return record_graph(root, changed)
 
 
 def test_fit_recovers_the_ground_friction_from_a_graph_recording(friction_graph):
