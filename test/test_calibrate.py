@@ -316,10 +316,17 @@ def test_rlg_calibrate_touchdown_reads_the_holding_servos_loads(servos, tmp_path
     weight = {1: -0.12, 2: 0.05, 3: 0.12, 4: -0.05}  # servo frame [N m]
     for i, nm in weight.items():
         servos.set_external_torque(i, nm)
-    code = _run(["touchdown", "--port", str(tmp_path / "ttyDXL"), "--duration", "1.5",
-                 "--json"])
-    out = json.loads(capsys.readouterr().out)
-    assert code == 0, out
+    # 150 reads of 4 servos from an emulator thread of this process: on a loaded machine
+    # a reply can take longer than the 16 ms latency timer's timeout (34 ms), as in the
+    # servo_bridge graph test, so the reply timeout here is 102 ms
+    config = tmp_path / "gear.yaml"
+    config.write_text(set_values(default_config_path().read_text(), "servo_bridge",
+                                 {"latency_timer_ms": 50}))
+    code = _run(["touchdown", "--config", str(config), "--port", str(tmp_path / "ttyDXL"),
+                 "--duration", "1.5", "--json"])
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    out = json.loads(printed.out)
     # The servos hold against the weight: their effort is its opposite, in the joint frame.
     want = [-DIRECTIONS[k] * weight[i] for k, i in enumerate(IDS)]
     np.testing.assert_allclose(out["measured"]["effort_mean_nm"], want, atol=0.03)
