@@ -49,3 +49,21 @@ def test_graph_summary_of_the_headless_samples_is_the_headless_summary():
     assert graph["torque_saturated_s"] == pytest.approx(head["torque_saturated_s"], abs=0.01)
     assert graph["physics_steps"] == head["physics_steps"]
     assert graph["samples"]["q"] == len(run.series["t"])
+
+
+def test_the_graphs_series_end_with_the_landing():
+    """What the monitor took while it was still stopping the nodes (the plant runs on in
+    lockstep until then) is not the landing's: its stamped and arrival-timed series are cut
+    at the duration, the latched touchdown and the lost nodes kept."""
+    from rlg_nodes.commands.launch import to_the_end
+
+    rows = [(t, [t]) for t in (3.9, 4.0, 4.3, 4.6)]
+    series = {"lc_state": list(rows), "slip": list(rows), "roll": list(rows),
+              "verdict": [(1.7, True), (4.2, True)], "touchdown": [(4.5, True)],
+              "lost_nodes": [(4.4, "sim_plant", -9)]}
+    out = to_the_end(series, 4.0)
+    for key in ("lc_state", "slip", "roll"):
+        assert [t for t, _ in out[key]] == [3.9, 4.0], key
+    assert out["lc_state"][-1][1] == [4.0]  # the final height change is the one at the end
+    assert out["verdict"] == [(1.7, True)]
+    assert out["touchdown"] == [(4.5, True)] and out["lost_nodes"] == [(4.4, "sim_plant", -9)]

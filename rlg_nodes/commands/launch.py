@@ -436,9 +436,25 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    for key in ("roll", "contact_left", "contact_right", "q", "effort"):  # stamped: to the end
-        rec.series[key] = [r for r in rec.series[key] if r[0] <= duration + 1e-9]
-    return rec.series, wall, codes
+    return to_the_end(rec.series, duration), wall, codes
+
+
+#: The monitor's series that end with the landing: stamped with the state's sim time, or
+#: on arrival by the monitor's clock (which runs ahead of queued messages). Not the latched
+#: touchdown (a fallback, whenever it came) nor the lost nodes.
+_TIMED = ("roll", "contact_left", "contact_right", "q", "effort", "verdict", "roll_est",
+          "slip", "lc_state")
+
+
+def to_the_end(series: dict[str, list], duration: float) -> dict[str, list]:
+    """series with each timed one's rows (sim time [s], value) cut at `duration`: not what
+    came while the monitor was still stopping the nodes. In lockstep the plant runs on
+    until then: under a flaky-hunt's load 0.6 s on, and the deck landing's final height
+    change (level_controller/state, timed on arrival) was that of 4.6 s, not 4 s."""
+    for key in _TIMED:
+        if key in series:
+            series[key] = [r for r in series[key] if r[0] <= duration + 1e-9]
+    return series
 
 
 def _drain(rec: Recorder, executor: Any, quiet_s: float = 0.3, limit_s: float = 10.0) -> None:
