@@ -187,8 +187,10 @@ def test_tf_is_the_forward_kinematics_of_the_recorded_state(recorded):
     robot = yourdfpy.URDF.load(io.StringIO(descriptions[0]), load_meshes=False,
                                build_collision_scene_graph=False)
     params = load_params()
-    # 3 s of sim time at 0.5x real time, 30 ticks a second of wall time
-    assert len(tfs) > 100
+    # 3 s of sim time at 0.5x real time, 30 ticks a second of wall time: about 180, but a
+    # loaded machine delays the visualizer's wall-clock timer (85 under a flaky-hunt's load);
+    # a tick per 0.1 s of sim time is plenty for what follows
+    assert len(tfs) > 30
     checked = 0
     first_pose, last_pose = min(poses), max(poses)
     for k, transforms in enumerate(tfs):
