@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 
 from rlg_sim import load_params
-from rlg_sim.animation import (
+from rlg_sim.loop.landing import run_landing
+from rlg_sim.views.animation import (
     DEFAULT_SIZE,
     Renderer,
     build_scene,
@@ -24,8 +25,7 @@ from rlg_sim.animation import (
     landings_for,
     write_animation,
 )
-from rlg_sim.figures import trace_from_series
-from rlg_sim.landing import run_landing
+from rlg_sim.views.figures import trace_from_series
 
 
 def main() -> None:

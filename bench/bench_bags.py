@@ -103,8 +103,8 @@ def write_60s_bag(bag: Path) -> int:
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
-    from rlg_sim.landing import run_landing
-    from rlg_sim.params import load_params
+    from rlg_sim.loop.landing import run_landing
+    from rlg_sim.params.params import load_params
 
     params = load_params().with_overrides({"scenario.duration_s": 60.0})
     s = run_landing(params, record=True).series
@@ -167,7 +167,7 @@ def plot_time(tmp: Path) -> None:
         assert r.returncode == 0, r.stderr
         print(f"rlg plot --format {fmt} (whole process): {time.perf_counter() - t0:.2f} s")
     from rlg_nodes.bags import read_landing, to_trace
-    from rlg_sim.figures import TIME_FROM_TOUCHDOWN, write_figures
+    from rlg_sim.views.figures import TIME_FROM_TOUCHDOWN, write_figures
 
     t0 = time.perf_counter()
     trace = to_trace(read_landing(bag), "sixty")

@@ -32,7 +32,7 @@ OVERHEAD_TARGET = 0.15
 
 def _warm_kernels(params, spec) -> None:
     """Land a few, so that the compiled kernels are loaded in this process."""
-    from rlg_sim.campaign import prepare, run_campaign
+    from rlg_sim.studies.campaign import prepare, run_campaign
 
     run_campaign(prepare(params, spec, 8, chunk_size=8), workers=1)
 
@@ -45,9 +45,9 @@ def main() -> None:
     args = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-    from rlg_sim.campaign import prepare, run_campaign
-    from rlg_sim.campaign_spec import load_spec, parse_spec
-    from rlg_sim.params import load_params
+    from rlg_sim.params.params import load_params
+    from rlg_sim.studies.campaign import prepare, run_campaign
+    from rlg_sim.studies.campaign_spec import load_spec, parse_spec
 
     params, spec = load_params(), load_spec(SPEC)
     campaign = prepare(params, spec, args.samples, seed=1, chunk_size=args.chunk_size)

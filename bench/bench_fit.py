@@ -3,7 +3,7 @@
 Run: .venv/bin/python bench/bench_fit.py
 Records one landing with `rlg sim --out` (emulated IMU in its loop) from a parameter file
 whose ground stiffness, damping and slope are changed, then, in this process, times
-rlg_sim.fit: one batch of P candidates on that landing (evaluations per second: P / wall,
+rlg_sim.studies.fit: one batch of P candidates on that landing (evaluations per second: P / wall,
 for P = 1, 24, 96; the first call, which loads the kernels, is not timed), and the whole
 3-parameter fit as `rlg fit` runs it (differential evolution, least_squares, the
 uncertainty with three IMU-chain runs). Target: under 60 s for the fit (issue 17).
@@ -29,11 +29,11 @@ TARGET_S = 60.0
 
 def main() -> None:
     from rlg_nodes.commands.fit import read_recorded, touchdown_detector_of
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
-    from rlg_sim.config import default_config_path
-    from rlg_sim.config_edit import set_values
-    from rlg_sim.fit import FitProblem, fit, landing_params, noise_scales, parse_keys
-    from rlg_sim.params import load_params
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
+    from rlg_sim.params.config import default_config_path
+    from rlg_sim.params.config_edit import set_values
+    from rlg_sim.params.params import load_params
+    from rlg_sim.studies.fit import FitProblem, fit, landing_params, noise_scales, parse_keys
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)

@@ -19,8 +19,8 @@ sys.path.insert(0, str(REPO))
 from rlg_nodes.drivers.mpu6050 import Mpu6050  # noqa: E402
 from rlg_nodes.drivers.mpu6050_registers import STANDARD_GRAVITY_M_S2 as G  # noqa: E402
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator  # noqa: E402
-from rlg_nodes.sim_imu import SimulatedImu  # noqa: E402
-from rlg_sim.tilt_filter import TiltEstimator  # noqa: E402
+from rlg_nodes.simulated_gear.imu import SimulatedImu  # noqa: E402
+from rlg_sim.model.tilt_filter import TiltEstimator  # noqa: E402
 
 
 def per_call_us(fn, n: int) -> float:

@@ -6,7 +6,7 @@ Run: .venv/bin/pip install -r bench/requirements.txt
 The same gear three ways:
 - rlg, base.dynamics point_mass (the paper's, the default): the whole mass at the base's
   centre, the legs' motion does not act on the base;
-- rlg, base.dynamics multibody (rlg_sim.multibody): base and legs as one system;
+- rlg, base.dynamics multibody (rlg_sim.model.multibody): base and legs as one system;
 - MuJoCo, bench_vs_mujoco.py's MJCF gear: legs as bodies of their own with the multibody
   model's masses, but MuJoCo's soft contact and its <pid> servos (see that docstring).
 Three cases:
@@ -41,7 +41,7 @@ sys.path.insert(0, str(REPO / "bench"))
 from bench_vs_mujoco import MUJOCO_DT, MujocoGear  # noqa: E402
 
 from rlg_sim import load_params  # noqa: E402
-from rlg_sim.landing import run_landing  # noqa: E402
+from rlg_sim.loop.landing import run_landing  # noqa: E402
 
 SLOPES_DEG = (8.0, 12.0)
 AFTER_S = 0.2  # roll this long after touchdown
@@ -90,7 +90,7 @@ def in_the_air(params, model: str) -> dict:
             mujoco.mj_step(m, d)
             roll[k] = d.qpos[gear.roll_q]
         return {"t": t + h, "roll": roll}
-    from rlg_sim.plant import Plant
+    from rlg_sim.model.plant import Plant
 
     plant = Plant(params.with_overrides({"base.dynamics": model}))
     plant.model = plant.model._replace(g=0.0)

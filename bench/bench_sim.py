@@ -21,9 +21,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config  # noqa: E402
+from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config  # noqa: E402
 from rlg_sim import load_params  # noqa: E402
-from rlg_sim.landing import run_landing  # noqa: E402
+from rlg_sim.loop.landing import run_landing  # noqa: E402
 
 TARGET_RTF = 20.0
 

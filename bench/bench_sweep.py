@@ -42,7 +42,7 @@ def child(batch: int) -> None:
     core = min(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {core})
     from rlg_sim import load_params
-    from rlg_sim.landing import run_landing
+    from rlg_sim.loop.landing import run_landing
 
     params = load_params()
     run_landing(params, batch=2, record=False, duration_s=0.01)  # load the cached kernels
@@ -64,7 +64,7 @@ def measure(batch: int) -> dict:
 
 def sweep_1000() -> tuple[float, int, int]:
     from rlg_sim import load_params
-    from rlg_sim.sweep import SweepSpec, run_sweep
+    from rlg_sim.studies.sweep import SweepSpec, run_sweep
 
     params = load_params()
     spec = SweepSpec(slopes_deg=[float(s) for s in range(25)],

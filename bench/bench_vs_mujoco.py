@@ -18,7 +18,7 @@ disturbed run), on one pinned core:
 It prints each figure next to issue 12's target and checks that both simulations land alike
 (touchdown time, first foot, final roll). Nothing is asserted: a benchmark prints figures.
 
-What the MJCF leaves out or does differently from rlg's model (rlg_sim/plant.py):
+What the MJCF leaves out or does differently from rlg's model (rlg_sim/model/plant.py):
 - Contact: MuJoCo's soft constraints, not rlg's force law. The file's k and b per foot are
   scaled by half the gear's mass into the contact's reference acceleration (direct solref),
   so touchdown has rlg's frequency and damping ratio, but the force is whatever the solver
@@ -30,7 +30,7 @@ What the MJCF leaves out or does differently from rlg's model (rlg_sim/plant.py)
   default base.dynamics point_mass leaves out); the base keeps the rest of the 3 kg and the
   base inertia less the legs' share at the posture, so the totals match the file at the
   descent posture; the CoM sits about 2 cm below the hips instead of at them. rlg's
-  base.dynamics multibody has these masses (rlg_sim.multibody.mass_split; the two models
+  base.dynamics multibody has these masses (rlg_sim.model.multibody.mass_split; the two models
   side by side: bench/bench_multibody.py). The foot is a 5 mm sphere on a plane lowered by
   5 mm.
 - Servos: the native <pid> actuator (MuJoCo >= 3.12): P and D on the error (the D input is
@@ -65,9 +65,9 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from rlg_sim import load_params  # noqa: E402
-from rlg_sim.landing import run_landing  # noqa: E402
-from rlg_sim.leg import inverse_kinematics  # noqa: E402
-from rlg_sim.multibody import mass_split  # noqa: E402
+from rlg_sim.loop.landing import run_landing  # noqa: E402
+from rlg_sim.model.leg import inverse_kinematics  # noqa: E402
+from rlg_sim.model.multibody import mass_split  # noqa: E402
 
 # Issue 12, item 3.
 TARGET_RATIO = 2.0  # rlg true-roll landing RTF / MuJoCo RTF
@@ -182,7 +182,7 @@ def gear_mjcf(params) -> tuple[str, dict]:
 
 
 def _ik(x: float, y: float, L1: float, L2: float) -> tuple[float, float]:
-    """rlg's inverse kinematics (rlg_sim.leg), scalar, for the MuJoCo loop."""
+    """rlg's inverse kinematics (rlg_sim.model.leg), scalar, for the MuJoCo loop."""
     r2 = x * x + y * y
     r = math.sqrt(r2)
     c2 = min(max((L1 * L1 + L2 * L2 - r2) / (2 * L1 * L2), -1.0), 1.0)
@@ -239,7 +239,7 @@ class MujocoGear:
         """One closed-loop landing stepped from Python; returns timing, metrics and controls
         (and with record_roll the base's roll [rad] after each step, "roll" (n,)).
 
-        Per 1 ms step, as rlg_sim.landing does per control period: thrust release from the
+        Per 1 ms step, as rlg_sim.loop.landing does per control period: thrust release from the
         first foot contact, PI level controller (eq. 25-27, the file's gains and clamp)
         switched on `touchdown.debounce_s` after first contact (rlg detects it from the servo
         efforts, about 4 ms after contact), foot targets through the IK, the servos'
@@ -361,7 +361,7 @@ def rlg_true_roll(params) -> dict:
 
 
 def rlg_imu(params, repeat: int) -> dict:
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 
     def one():
         sensor = ImuRollSensor(seed=0, **imu_options_from_config(None))  # as `rlg sim` does
@@ -373,8 +373,8 @@ def rlg_imu(params, repeat: int) -> dict:
 def rlg_imu_breakdown(params) -> dict:
     """Where one IMU landing's wall time goes [s]: each part's calls timed in place (a clock
     around the sensor's emulator, driver and filter calls and the loop's stretches)."""
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
-    from rlg_sim.stepper import LandingStepper
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
+    from rlg_sim.loop.stepper import LandingStepper
 
     spent: dict[str, float] = {}
 
@@ -449,9 +449,9 @@ c.append(time.perf_counter())
 import numba
 c.append(time.perf_counter())
 import rlg_nodes.cli, rlg_nodes.commands.sim
-from rlg_sim.params import load_params
-from rlg_sim.landing import run_landing
-from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+from rlg_sim.params.params import load_params
+from rlg_sim.loop.landing import run_landing
+from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 c.append(time.perf_counter())
 params = load_params()
 c.append(time.perf_counter())

@@ -21,7 +21,7 @@
       inertia_kg_m2: 0.08      # I, Section VI-A
       # point_mass: the paper's Section II-B, m and I at the base's centre; the legs feel the
       # base's motion but their own motion does not push back on it. multibody: base and legs
-      # as one system (rlg_sim.multibody), the legs' point masses where eq. 7-8 put them; the
+      # as one system (rlg_sim.model.multibody), the legs' point masses where eq. 7-8 put them; the
       # base body keeps the rest: m - 2 (m1 + m2) and I less the legs' point masses about the
       # base's centre at the descent posture, so the totals are the above there.
       # CHOICE: point_mass, the paper's model (its figures and the tests). multibody changes
@@ -38,7 +38,7 @@
     # The joints' servos in the simulation: pid = Table 2's PID below, the paper's simulation
     # (its figures); ax18a = what the prototype's AX-18As run with "the default manufacturing
     # settings": the compliance law on the position error in ticks, PWM duty, the motor's
-    # torque-speed line (rlg_sim.ax18a). The registers are the servos' own (raw units);
+    # torque-speed line (rlg_sim.model.ax18a). The registers are the servos' own (raw units);
     # servo_bridge writes the RAM ones (26-29, 48) to the real servos at bring-up, reads them
     # back, and checks the EEPROM ones (14, 18), so the prototype runs what is simulated.
     servo:
@@ -87,7 +87,7 @@
       max_height_change_m: 0.04
       # The law: pi = the paper's eq. 25 (inclination only); pi_rate_load adds
       # rate_gain * roll rate (gyro) and load_gain * (left - right hip effort, low-passed), the
-      # roll plus foot-force fusion reported for ship-deck gear (rlg_sim.controllers).
+      # roll plus foot-force fusion reported for ship-deck gear (rlg_sim.model.controllers).
       law: pi                  # pi | pi_rate_load
       # CHOICE (a 5 x 5 gain grid on the paper's landing, 20 deg, 1.2 m/s, deck and rough
       # ground, run as one batch): 0.01 m per rad/s damps the tilt the moment the first foot
@@ -128,7 +128,7 @@ touchdown_detector:
     max_sample_gap_s: 0.1      # a longer gap in joint_states counts as this long
     diagnostics_period_s: 1.0
     # The largest effort servo_bridge can publish (full duty at 25 V against the speed
-    # register's fastest reading, the back-EMF corrected; rlg_sim.ax18a): beyond it a message
+    # register's fastest reading, the back-EMF corrected; rlg_sim.model.ax18a): beyond it a message
     # is no servo's reading.
     effort_limit_nm: 5.727
     # CHOICE: a stamp more than 1 s ahead of the node's clock is refused (a clock offset
@@ -290,7 +290,7 @@ imu_node:
     # 1e-4 deg^2/s^3 and r_measure 10 deg^2 instead of the classic 0.003 and 0.03: lateral
     # accelerations after touchdown, and of the gear rocking on the ground, would otherwise
     # pull the estimate by degrees and the level loop into a limit cycle
-    # (rlg_nodes/sim_imu.py, test/test_sim_imu.py, test/test_landing_with_imu.py).
+    # (rlg_nodes/simulated_gear/imu.py, test/test_sim_imu.py, test/test_landing_with_imu.py).
     filter_q_angle_rad2_per_s: 3.0461741978670857e-07
     filter_q_bias_rad2_per_s3: 3.0461741978670857e-08
     filter_r_measure_rad2: 0.0030461741978670856

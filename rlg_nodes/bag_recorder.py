@@ -36,9 +36,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bags import TF_TOPIC, TF_TYPE, BagError, BagWriter, TfBuilder, qos_from_rclpy
-from .node_params import DEFAULT_BAG_TOPICS, node_params
-from .ros_util import StartupError, declare_parameters, run_node
+from rlg_nodes.bags import TF_TOPIC, TF_TYPE, BagError, BagWriter, TfBuilder, qos_from_rclpy
+from rlg_nodes.ros.node_params import DEFAULT_BAG_TOPICS, node_params
+from rlg_nodes.ros.ros_util import StartupError, declare_parameters, run_node
 
 #: The topic contract of the node graph (relative names) plus /clock and the truth.
 DEFAULT_TOPICS = DEFAULT_BAG_TOPICS

@@ -28,7 +28,7 @@ profiles run: its model and terrain, servo_bridge's joint limits), read as `rlg 
     from imu/data, blue; id 1 the true roll, green: short lines along the rolled base, in
     front of it) and ``roll`` (a text: both rolls in degrees). Stable ids, ADD (= modify);
   - ``gear/transforms`` (geometry_msgs/TransformStamped, reliable, depth 20): per tick one
-    message per edge of the URDF's tree, parent to child as in the URDF (rlg_sim.scene.
+    message per edge of the URDF's tree, parent to child as in the URDF (rlg_sim.views.scene.
     FRAME_PARENTS): ``world`` -> ``base_link``, base_link -> imu_link, base_link ->
     <leg>_upper -> <leg>_lower -> <leg>_foot. Foxglove reads TransformStamped topics as
     transforms (no tf2 needed), and the tree reaches every frame of robot_description.
@@ -36,12 +36,13 @@ profiles run: its model and terrain, servo_bridge's joint limits), read as `rlg 
     joint_states stamp, so each edge is the state at its stamp.
 Without ``sim/base_pose`` (the prototype) the base's position is not measured. CHOICE: the
 base sits at world y = 0 at the height that puts its lowest foot on z = 0, rolled by the
-IMU's estimate (rlg_sim.scene.resting_base); the ground drawn is then the plane z = 0 under
+IMU's estimate (rlg_sim.views.scene.resting_base); the ground drawn is then the plane z = 0 under
 each foot (the prototype's real ground is unknown), and world -> base_link carries the
 joint_states stamp. With sim/base_pose the base is where the simulator has it and the
 ground is the parameter file's terrain. The deck's motion is taken at the joint_states
 stamp (sim time; exact until a sim/reset restarts the scenario).
-All geometry is rlg_sim.scene's (itself rlg_sim.gear_geometry's forward kinematics); this
+All geometry is rlg_sim.views.scene's (itself rlg_sim.model.gear_geometry's forward
+kinematics); this
 node only turns it into messages. Timers run on the wall clock, so a sim clock at any rate
 (or paused) does not change what the node costs, and it never holds the control loop: it
 publishes nothing the loop waits for, and it raises the nice value of all its threads (the
@@ -76,18 +77,19 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from rlg_nodes.cdr_template import CdrTemplate
-from rlg_nodes.commands.urdf import urdf_for_file
 from rlg_nodes.drivers import ax18_table as ax
-from rlg_nodes.input_checks import Refusal, joint_index, unit_quaternion, within
-from rlg_nodes.level_controller import roll_from_quaternion
-from rlg_nodes.node_params import node_params
-from rlg_nodes.priority import lower_priority
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_sim.config import ConfigError
-from rlg_sim.params import load_params
-from rlg_sim.plant import JOINT_NAMES, LEGS
-from rlg_sim.scene import (
+from rlg_nodes.ros.cdr_template import CdrTemplate
+from rlg_nodes.ros.imu_msgs import roll_from_quaternion
+from rlg_nodes.ros.input_checks import Refusal, joint_index, unit_quaternion, within
+from rlg_nodes.ros.node_params import node_params
+from rlg_nodes.ros.priority import lower_priority
+from rlg_nodes.ros.robot_description import urdf_for_file
+from rlg_nodes.ros.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS
+from rlg_sim.model.terrain import terrain_from_params
+from rlg_sim.params.config import ConfigError
+from rlg_sim.params.params import load_params
+from rlg_sim.views.scene import (
     FRAME_PARENTS,
     WORLD,
     contact_forces,
@@ -98,8 +100,7 @@ from rlg_sim.scene import (
     roll_line,
     tree_transforms,
 )
-from rlg_sim.terrain import terrain_from_params
-from rlg_sim.urdf import BASE_DEPTH_M, BASE_HEIGHT_M, FOOT_RADIUS_M, LINK_RADIUS_M
+from rlg_sim.views.urdf import BASE_DEPTH_M, BASE_HEIGHT_M, FOOT_RADIUS_M, LINK_RADIUS_M
 
 NODE_NAME = "gear_visualizer"
 PARAMS = node_params(NODE_NAME)
@@ -354,7 +355,7 @@ class GearVisualizer(Node):
             roll = self.roll_estimate if self.roll_estimate is not None else 0.0
             base_xy, base_stamp = resting_base(self.params, roll, q), stamp
         poses = frame_poses(self.params, base_xy, roll, q)
-        # Published as bytes from templates (rlg_nodes.cdr_template): rclpy's conversion of
+        # Published as bytes from templates (rlg_nodes.ros.cdr_template): rclpy's conversion of
         # each message cost the loop's latency more than anything else the tick does.
         for k, edge in enumerate(tree_transforms(poses)):
             s = base_stamp if edge.parent == WORLD else stamp

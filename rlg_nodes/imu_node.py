@@ -19,7 +19,7 @@ answers again; neither stops the node. ``device: emulated`` runs the register-le
 instead of ``/dev/i2c-N`` (tests, demos), held at rest at ``emulated_roll_rad`` /
 ``emulated_pitch_rad``.
 
-A lifecycle node (rlg_nodes.managed_node): configure opens the bus and checks the chip
+A lifecycle node (rlg_nodes.ros.managed_node): configure opens the bus and checks the chip
 (WHO_AM_I, the ranges, DLPF and divider written and read back; a failure names the fix and
 leaves the bus closed), then reads it and calibrates the gyro while inactive, publishing
 nothing; activate checks the chip again and starts publishing (once calibrated); deactivate
@@ -51,14 +51,14 @@ from rlg_nodes.drivers.mpu6050 import (
     SensorFrozenError,
     WhoAmIError,
 )
-from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.managed_node import SUCCESS, ManagedNode, transition_callback
-from rlg_nodes.node_params import node_params
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_nodes.sim_imu import (
+from rlg_nodes.ros.imu_msgs import ImuMessages, noise_variances
+from rlg_nodes.ros.managed_node import SUCCESS, ManagedNode, transition_callback
+from rlg_nodes.ros.node_params import node_params
+from rlg_nodes.ros.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.simulated_gear.imu import (
     CALIBRATED_BIAS_STD_RAD_S,
 )
-from rlg_sim.tilt_filter import TiltEstimator, specific_force_at_rest
+from rlg_sim.model.tilt_filter import TiltEstimator, specific_force_at_rest
 
 #: The node's name (its logger's too, also for a start-up failure before it exists).
 NODE_NAME = "imu_node"

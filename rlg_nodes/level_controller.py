@@ -2,7 +2,7 @@
 
 Subscribes ``imu/data`` (sensor_msgs/Imu; the base roll is taken from its orientation,
 REP 103) and ``touchdown`` (std_msgs/Bool, latched). Before touchdown it commands the descent
-posture; from touchdown on it runs rlg_sim.controllers.LevelController on the roll, turns the
+posture; from touchdown on it runs rlg_sim.model.controllers.LevelController on the roll, turns the
 foot targets into joint targets with the inverse kinematics (clamped to the leg's reach, with
 anti-windup) and publishes ``joint_commands`` (sensor_msgs/JointState positions, rad): with
 ``trigger: imu`` (the default) one for each imu/data sample, carrying that sample's stamp, and
@@ -11,12 +11,12 @@ at ``rate_hz`` from a timer while no samples arrive; with ``trigger: timer`` at 
 The detector's ``touchdown/state`` (one verdict per joint_states it took) is its heartbeat:
 when it falls ``detector_silence_s`` behind ``joint_states`` (or a wait_for_detector wait
 times out), the detector counts as lost, the diagnostics say so at ERROR, and the controller
-engages on its own copy of the detector's load rule (rlg_sim.touchdown.TouchdownDetector
+engages on its own copy of the detector's load rule (rlg_sim.model.touchdown.TouchdownDetector
 on the same touchdown.* thresholds, fed all along from joint_states), so a gear whose
 detector died before touchdown still levels.
 ``level_controller.law`` picks the law as in `rlg sim`: ``pi`` (eq. 25) or ``pi_rate_load``,
 which also takes the gyro's roll rate from imu/data and subscribes ``joint_states`` for the
-hip efforts (rlg_sim.controllers.LevelController, the same code).
+hip efforts (rlg_sim.model.controllers.LevelController, the same code).
 ``level_controller/state`` (std_msgs/Float64MultiArray, labelled) carries error, integral,
 height change, foot targets, active and clamped (output pinned or a foot target pulled inside
 the reach) for plotting; ``diagnostics`` says why it is not commanding.
@@ -43,21 +43,22 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool
 
-from rlg_nodes.input_checks import (
+from rlg_nodes.ros.imu_msgs import roll_from_quaternion
+from rlg_nodes.ros.input_checks import (
     Refusal,
     StampGate,
     joint_index,
     stamp_seconds,
     unit_quaternion,
 )
-from rlg_nodes.node_params import NODES, node_params
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
-from rlg_nodes.touchdown_detector import STATE_LABELS as DETECTOR_LABELS
-from rlg_sim.controllers import LevelController
-from rlg_sim.params import LegParams, LevelParams, TouchdownParams
-from rlg_sim.plant import JOINT_NAMES
-from rlg_sim.touchdown import TouchdownDetector
+from rlg_nodes.ros.node_params import NODES, node_params
+from rlg_nodes.ros.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.ros.topics import LATCHED_QOS, STATE_QOS
+from rlg_nodes.ros.topics import TOUCHDOWN_STATE_LABELS as DETECTOR_LABELS
+from rlg_sim.model.controllers import LevelController
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.model.touchdown import TouchdownDetector
+from rlg_sim.params.params import LegParams, LevelParams, TouchdownParams
 
 #: The joints whose efforts the pi_rate_load law balances (left, right).
 HIPS = ("left_hip", "right_hip")
@@ -77,11 +78,6 @@ IMU_REFUSAL_REASONS = ("orientation_non_finite", "orientation_norm", "stamp_orde
 #: Why a joint_states message was refused (pi_rate_load reads the hip efforts from it).
 JS_REFUSAL_REASONS = ("duplicate_joints", "missing_joints", "effort_count", "non_finite",
                       "stamp_future")
-
-
-def roll_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """REP 103 roll [rad] (about x) of an orientation quaternion."""
-    return math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
 
 
 class LevelControllerNode(Node):

@@ -21,7 +21,7 @@ Topics (relative names)
 Services: ``enable_torque`` (std_srvs/SetBool), ``clear_fault`` (std_srvs/Trigger), while
 active; and the lifecycle services (``change_state``, ``get_state``, ...).
 
-A lifecycle node (rlg_nodes.managed_node): configure opens the port and checks the servos
+A lifecycle node (rlg_nodes.ros.managed_node): configure opens the port and checks the servos
 (ping, model number, firmware; the compliance and EEPROM registers the file asks for written
 and read back) and logs the port, baud rate, ids and settings it uses; a failure leaves the
 port closed. Activate reads the present positions, writes them as goals, then enables torque
@@ -65,10 +65,10 @@ from rlg_nodes.drivers.dynamixel_bus import (
     result_name,
 )
 from rlg_nodes.drivers.servo_supervisor import SafetyConfig, Supervisor
-from rlg_nodes.input_checks import StampGate, stamp_seconds
-from rlg_nodes.managed_node import SUCCESS, ManagedNode, transition_callback
-from rlg_nodes.node_params import node_params
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.ros.input_checks import StampGate, stamp_seconds
+from rlg_nodes.ros.managed_node import SUCCESS, ManagedNode, transition_callback
+from rlg_nodes.ros.node_params import node_params
+from rlg_nodes.ros.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 
 JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 _N = len(JOINT_NAMES)

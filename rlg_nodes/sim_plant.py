@@ -2,7 +2,8 @@
 
 Publishes what the hardware drivers publish, from rlg_sim's plant:
   - ``imu/data_raw``, ``imu/data``, ``imu/roll``, ``imu/pitch``: through the emulated
-    MPU-6050, the real driver and the same Kalman filter (rlg_nodes.sim_imu.SimulatedImu),
+    MPU-6050, the real driver and the same Kalman filter
+    (rlg_nodes.simulated_gear.imu.SimulatedImu),
     set up from the imu_node section of ``config_file`` (as `rlg sim` sets it up), at its
     rate (or ``imu_rate_hz``), sensor-data QoS, frame ``imu_link``;
   - ``joint_states`` (sensor_msgs/JointState): positions on the servos' 0.29 degree grid and
@@ -62,19 +63,19 @@ from std_srvs.srv import Trigger
 
 from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.drivers import mpu6050_registers as regs
-from rlg_nodes.imu_msgs import ImuMessages, noise_variances
-from rlg_nodes.input_checks import stamp_seconds
-from rlg_nodes.node_params import node_params, section_values
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_nodes.sim_imu import imu_options_from_config
+from rlg_nodes.ros.imu_msgs import ImuMessages, noise_variances
+from rlg_nodes.ros.input_checks import stamp_seconds
+from rlg_nodes.ros.node_params import node_params, section_values
+from rlg_nodes.ros.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
 from rlg_nodes.simulated_gear.answers import Hold, SampleAnswers
 from rlg_nodes.simulated_gear.gear import Due, ImuReading, SimulatedGear, joint_limits
+from rlg_nodes.simulated_gear.imu import imu_options_from_config
 from rlg_nodes.simulated_gear.servo_link import PtyServoLink
 from rlg_nodes.simulated_gear.start_gate import Decision, StartGate
-from rlg_sim.config import SPECS, ConfigError, validate_model_values
-from rlg_sim.param_table import SIM_PLANT_NODE
-from rlg_sim.params import Params, from_flat
-from rlg_sim.plant import JOINT_NAMES, LEGS
+from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS
+from rlg_sim.params.config import SPECS, ConfigError, validate_model_values
+from rlg_sim.params.param_table import SIM_PLANT_NODE
+from rlg_sim.params.params import Params, from_flat
 
 #: sim_plant's own parameters (the model's follow them in PARAMS).
 NODE_PARAMS = tuple(SIM_PLANT_NODE.values())

@@ -1,7 +1,7 @@
 """touchdown_detector: landing detection from the servos' load feedback (paper Section V).
 
 Subscribes ``joint_states`` (sensor_msgs/JointState, efforts in N m, from servo_bridge or
-sim_plant) and runs rlg_sim.touchdown.TouchdownDetector on the hip (and optionally knee)
+sim_plant) and runs rlg_sim.model.touchdown.TouchdownDetector on the hip (and optionally knee)
 efforts: per-leg threshold on the departure from the in-flight baseline, hysteresis and a
 debounce time. Publishes, with reliable transient-local QoS so late joiners see the state:
   - ``touchdown`` std_msgs/Bool, latched true at the first contact of either leg;
@@ -28,34 +28,26 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from rlg_nodes.drivers import ax18_table as ax
-from rlg_nodes.input_checks import Refusal, StampGate, joint_index, stamp_seconds, within
-from rlg_nodes.node_params import node_params
-from rlg_nodes.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
-from rlg_sim.params import TouchdownParams
-from rlg_sim.plant import JOINT_NAMES
-from rlg_sim.touchdown import TouchdownDetector
-
-#: Reliable + transient local: the touchdown state is latched for subscribers that join late.
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from rlg_nodes.ros.input_checks import Refusal, StampGate, joint_index, stamp_seconds, within
+from rlg_nodes.ros.node_params import node_params
+from rlg_nodes.ros.ros_util import StartupError, ThrottledLog, declare_parameters, run_node
+from rlg_nodes.ros.topics import LATCHED_QOS, STATE_QOS
+from rlg_nodes.ros.topics import TOUCHDOWN_STATE_LABELS as STATE_LABELS
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.model.touchdown import TouchdownDetector
+from rlg_sim.params.params import TouchdownParams
 
 #: The node's name (its logger's too, also for a start-up failure before it exists).
 NODE_NAME = "touchdown_detector"
 PARAMS = node_params(NODE_NAME)
 #: the largest |joint angle| [rad] a calibrated servo reports (a constant of the servo)
 _JOINT_BOUND_RAD = ax.reportable_joint_bound_rad()
-
-#: touchdown/state (std_msgs/Float64MultiArray, one per accepted joint_states): the stamp of
-#: the joint_states it has processed (sec, nanosec, exact in doubles) and the state after it.
-STATE_LABELS = ("stamp_sec", "stamp_nanosec", "touchdown", "left_contact", "right_contact")
-#: touchdown/state's QoS: every sample, in order (the level controller may wait for one).
-STATE_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 #: Why a joint_states message was refused: the keys of the diagnostics' refusal counters.
 REFUSAL_REASONS = ("missing_joints", "duplicate_joints", "effort_count", "position_count",

@@ -171,10 +171,10 @@ def run_stream(args, node) -> dict:
 
 
 def run_landing(args, node) -> dict:
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
-    from rlg_sim.landing import run_landing as simulate
-    from rlg_sim.leg import forward_kinematics
-    from rlg_sim.params import load_params
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
+    from rlg_sim.loop.landing import run_landing as simulate
+    from rlg_sim.model.leg import forward_kinematics
+    from rlg_sim.params.params import load_params
 
     params = load_params().with_overrides({
         "terrain.kind": "slope", "terrain.slope_rad": math.radians(args.slope_deg),

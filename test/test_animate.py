@@ -1,4 +1,4 @@
-"""`rlg animate` and rlg_sim.animation: the geometry of a frame is the forward kinematics at
+"""`rlg animate` and rlg_sim.views.animation: the geometry of a frame is the forward kinematics at
 that time and is what the renderer drew; GIF and MP4 decode with the expected frames; several
 landings (a simulation, a prototype's bag without base position, a simulated graph's bag)
 overlay aligned at touchdown; `rlg sim --out --animate`; bad input refused in one line.
@@ -22,7 +22,11 @@ from rlg_nodes import cli
 from rlg_nodes.bags import BagWriter, load_landings, read_landing
 from rlg_nodes.bags.format import typestore
 from rlg_sim import load_params
-from rlg_sim.animation import (
+from rlg_sim.loop.landing import run_landing
+from rlg_sim.model.plant import foot_point
+from rlg_sim.model.plant_arrays import JOINT_NAMES, MIRROR
+from rlg_sim.model.terrain import terrain_from_params
+from rlg_sim.views.animation import (
     Renderer,
     build_scene,
     frame_count,
@@ -32,10 +36,7 @@ from rlg_sim.animation import (
     landing_state,
     landings_for,
 )
-from rlg_sim.figures import Trace, trace_from_series
-from rlg_sim.landing import run_landing
-from rlg_sim.plant import JOINT_NAMES, MIRROR, foot_point
-from rlg_sim.terrain import terrain_from_params
+from rlg_sim.views.figures import Trace, trace_from_series
 
 SIZE = (320, 256)
 SHORT = {"scenario.duration_s": 1.5, "scenario.descent_rate_m_s": 1.0}
@@ -135,7 +136,7 @@ def write_landing_bag(path: Path, series: dict, touchdown_s: float, *, truth: bo
 
 
 def _fk(params, base_xy, roll, q) -> np.ndarray:
-    """Hips, knees and feet (3, 2, 2) by rlg_sim.plant.foot_point, the plant's own FK."""
+    """Hips, knees and feet (3, 2, 2) by rlg_sim.model.plant.foot_point, the plant's own FK."""
     hips = (-params.base.length / 2, params.base.length / 2)
     rot = complex(math.cos(roll), -math.sin(roll))
     pos = complex(*base_xy)

@@ -1,4 +1,4 @@
-"""The AX-18A servo model (rlg_sim.ax18a): its law, motor, registers, overload, landings."""
+"""The AX-18A servo model (rlg_sim.model.ax18a): its law, motor, registers, overload, landings."""
 
 import math
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.ax18a import (
+from rlg_sim.loop.landing import run_landing
+from rlg_sim.model.ax18a import (
     DIRECTION_BIT,
     NO_LOAD_SPEED_RAD_S,
     RAD_PER_TICK,
@@ -26,8 +27,7 @@ from rlg_sim.ax18a import (
     torque_from_registers,
     with_registers,
 )
-from rlg_sim.conditions import Conditions
-from rlg_sim.landing import run_landing
+from rlg_sim.model.conditions import Conditions
 
 STALL = STALL_TORQUE_NM  # 18 kgf cm at 12 V
 AX = load_params().with_overrides({"servo.model": "ax18a"})

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from rlg_nodes.bags import TF_TYPE, TfBuilder
 from rlg_nodes.bags.format import typestore
-from rlg_sim.scene import FRAME_PARENTS
+from rlg_sim.views.scene import FRAME_PARENTS
 
 STORE = typestore()
 T = STORE.types

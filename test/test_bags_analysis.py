@@ -34,7 +34,7 @@ from rlg_nodes.bags import (
     to_trace,
 )
 from rlg_sim import load_params
-from rlg_sim.figures import Trace
+from rlg_sim.views.figures import Trace
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 SLOPES = (8.0, 12.0)
@@ -97,9 +97,9 @@ def test_landing_bags_hold_the_whole_topic_contract(landings):
 
 def test_bag_signals_are_the_simulated_landing(landings):
     """What read_landing gets back is the simulation's own series, sample for sample."""
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
-    from rlg_sim.landing import run_landing
-    from rlg_sim.params import load_params
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
+    from rlg_sim.loop.landing import run_landing
+    from rlg_sim.params.params import load_params
 
     bag, result = landings[12.0]
     params = load_params().with_overrides({

@@ -1,7 +1,7 @@
 """`rlg calibrate` against the emulated devices (the MPU-6050 register emulator behind the
 smbus2 interface, the AX-18A Protocol 1.0 emulator on a pty through the real dynamixel_sdk),
 its arithmetic (rlg_nodes.bringup.calibration) on seeded data, and the parameter-file edit
-that writes the results (rlg_sim.config_edit)."""
+that writes the results (rlg_sim.params.config_edit)."""
 
 from __future__ import annotations
 
@@ -26,9 +26,9 @@ from rlg_nodes.drivers.mpu6050 import Mounting
 from rlg_nodes.emulators.ax18 import ServoBusEmulator
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator
 from rlg_sim import load_params
-from rlg_sim.config import default_config_path
-from rlg_sim.config_edit import ConfigEditError, set_values
-from rlg_sim.touchdown import TouchdownDetector
+from rlg_sim.model.touchdown import TouchdownDetector
+from rlg_sim.params.config import default_config_path
+from rlg_sim.params.config_edit import ConfigEditError, set_values
 
 G = 9.81
 IDS = (1, 2, 3, 4)

@@ -14,15 +14,17 @@ import pytest
 import yaml
 
 from rlg_nodes.cli import main
-from rlg_sim.campaign import (
+from rlg_sim.loop.landing import OUTCOMES, run_landing
+from rlg_sim.params.params import load_params
+from rlg_sim.studies.campaign import (
     ci_narrow_enough,
     prepare,
     run_campaign,
     run_chunk,
     wilson,
 )
-from rlg_sim.campaign_spec import METHODS, SpecError, parse_spec, unit_samples
-from rlg_sim.campaign_stats import (
+from rlg_sim.studies.campaign_spec import METHODS, SpecError, parse_spec, unit_samples
+from rlg_sim.studies.campaign_stats import (
     direction,
     drivers,
     probabilities,
@@ -30,8 +32,6 @@ from rlg_sim.campaign_stats import (
     report,
     sensitivity,
 )
-from rlg_sim.landing import OUTCOMES, run_landing
-from rlg_sim.params import load_params
 
 #: Landings short enough for tests: touchdown comes at about 2 s from the file's start.
 DURATION = 3.0
@@ -375,7 +375,8 @@ def test_the_campaign_core_has_no_ros():
     import subprocess
     import sys
 
-    code = ("import sys, rlg_sim.campaign, rlg_sim.campaign_stats, rlg_sim.campaign_figures; "
+    code = ("import sys, rlg_sim.studies.campaign, rlg_sim.studies.campaign_stats, "
+            "rlg_sim.studies.campaign_figures; "
             "sys.exit(1 if 'rclpy' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 

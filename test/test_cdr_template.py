@@ -10,7 +10,7 @@ from geometry_msgs.msg import Point, TransformStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
-from rlg_nodes.cdr_template import CdrTemplate
+from rlg_nodes.ros.cdr_template import CdrTemplate
 
 
 def _markers(n_points: int):

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from rlg_sim import ConfigError, load_params
-from rlg_sim.config import default_config_path
+from rlg_sim.params.config import default_config_path
 
 DEFAULT = default_config_path()
 
@@ -114,8 +114,8 @@ def test_the_models_servo_grid_is_the_files_servo_calibration(tmp_path):
     AX-18A model's position grid (the plant's, kept through overrides); a file that sets
     none leaves the model's own (centred on the descent posture); a bad one is refused
     naming the key."""
-    from rlg_nodes.node_params import load_model_params
-    from rlg_sim.plant import Plant
+    from rlg_nodes.ros.node_params import load_model_params
+    from rlg_sim.model.plant import Plant
 
     params = load_model_params(None)
     assert params.servo_calibration == ((-2.58, 1.29, 2.58, -1.29), (1.0, 1.0, -1.0, -1.0))

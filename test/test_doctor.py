@@ -22,7 +22,7 @@ from rlg_nodes.commands import doctor as doctor_cmd
 from rlg_nodes.drivers import ax18_table as t
 from rlg_nodes.emulators.ax18 import ServoBusEmulator
 from rlg_nodes.emulators.mpu6050 import Mpu6050Emulator
-from rlg_nodes.node_params import section_values
+from rlg_nodes.ros.node_params import section_values
 
 IDS = range(0, 8)
 BAUDS = (1_000_000, 57_600)

@@ -22,9 +22,9 @@ import pytest
 
 from rlg_nodes.bags import BagWriter, bag_info, iter_messages
 from rlg_nodes.bags.reading import _suffix_match
-from rlg_sim.config import default_config_path
-from rlg_sim.config_edit import set_values
-from rlg_sim.params import load_params
+from rlg_sim.params.config import default_config_path
+from rlg_sim.params.config_edit import set_values
+from rlg_sim.params.params import load_params
 
 #: The changed values the data are recorded with (the package's: 1500, 30, 0.2094, 0.5).
 TRUE = {"ground.stiffness_n_m": 2200.0, "ground.damping_n_s_m": 42.0,
@@ -255,7 +255,7 @@ def test_friction_keys_stay_in_order():
     naming both); a lone mu_static brings mu_dynamic at the file's ratio, in the batch and
     in the finish's landings alike; with both fitted a candidate out of order costs as much
     as one that never lands, and the finish's steps are put back in order."""
-    from rlg_sim.fit import (
+    from rlg_sim.studies.fit import (
         NO_TOUCHDOWN_RESIDUAL,
         FitError,
         FitProblem,
@@ -331,7 +331,7 @@ def test_calibrated_file_predicts_a_held_out_landing_better(data, fitted_a):
     """Calibrated on A (12 degrees, 0.5 m/s), the model predicts B (6 degrees, 0.35 m/s)
     better than the package's file: held-out residuals of every signal."""
     from rlg_nodes.commands.fit import read_recorded, touchdown_detector_of
-    from rlg_sim.fit import FitProblem, landing_params, noise_scales, parse_keys
+    from rlg_sim.studies.fit import FitProblem, landing_params, noise_scales, parse_keys
 
     default = load_params()
     landing = read_recorded(data["runs"]["B"], "B", default.leg, data["root"], [],
@@ -399,7 +399,7 @@ def test_bad_inputs_are_refused_in_one_line(data, tmp_path):
 
 
 def test_uncertainty_says_not_identifiable_for_a_key_the_data_cannot_see():
-    from rlg_sim.fit import uncertainty_from_jacobian
+    from rlg_sim.studies.fit import uncertainty_from_jacobian
 
     rng = np.random.default_rng(3)
     J = np.column_stack([rng.normal(size=200), np.zeros(200), 1e-4 * rng.normal(size=200)])
@@ -412,7 +412,7 @@ def test_uncertainty_says_not_identifiable_for_a_key_the_data_cannot_see():
 def test_the_fitting_core_has_no_ros():
     import ast
 
-    src = Path(__file__).parents[1] / "rlg_sim" / "fit.py"
+    src = Path(__file__).parents[1] / "rlg_sim" / "studies" / "fit.py"
     names = {a.name.split(".")[0] for node in ast.walk(ast.parse(src.read_text()))
              if isinstance(node, ast.Import) for a in node.names}
     names |= {node.module.split(".")[0] for node in ast.walk(ast.parse(src.read_text()))
@@ -424,7 +424,7 @@ def test_touchdown_is_found_again_on_the_recorded_efforts():
     """rlg fit aligns a bag at the sample the detector decided on, not at when the
     `touchdown` message arrived: on 200 Hz efforts that step up by 0.6 N m at the left hip
     at 1.0 s, first_touchdown fires after the debounce, on a sample's own time."""
-    from rlg_sim.touchdown import first_touchdown
+    from rlg_sim.model.touchdown import first_touchdown
 
     td = load_params().touchdown
     rng = np.random.default_rng(17)
@@ -446,7 +446,7 @@ def test_a_sampled_detectors_mean_decision_delay_over_its_phases():
     by a detector seeing every 5th row (200 Hz on 1 kHz rows) 0-4 rows later, 2 on
     average; one row later when the first row after contact is still below; with every
     row seen and a debounce of 5 samples, 4 rows after; never: inf."""
-    from rlg_sim.touchdown import expected_decision_delay
+    from rlg_sim.model.touchdown import expected_decision_delay
 
     sig = np.zeros((60, 3, 2))
     sig[10:, 0, 0] = 1.0
@@ -465,7 +465,7 @@ def test_the_models_touchdown_moves_with_the_impact_without_period_steps():
     recording's detector. Over descent rates 1e-4 m/s apart (the impact about 0.25 ms),
     that touchdown moves by even amounts, and sits 2-3 ms after the contact for 200 Hz
     recordings (half a period plus the mean wait for a 5 ms sample)."""
-    from rlg_sim.fit import simulate_batch
+    from rlg_sim.studies.fit import simulate_batch
 
     params = load_params()
     rates = 0.58 + 1e-4 * np.arange(12)
@@ -486,7 +486,7 @@ def test_the_fit_finds_a_recordings_alignment_within_its_sample_interval():
     detector's sample fell there): fitted with the stiffness changed, the alignment comes
     back as +1.5 ms and the stiffness as the model's, the alignment bounded by half the
     sample interval either side and held near its middle by a prior."""
-    from rlg_sim.fit import RecordedLanding, fit, parse_keys, simulate_batch
+    from rlg_sim.studies.fit import RecordedLanding, fit, parse_keys, simulate_batch
 
     params = load_params()
     batch = simulate_batch(params, {"ground.stiffness_n_m": np.array([1500.0])},

@@ -1,4 +1,4 @@
-"""rlg_sim.gear_geometry: the planar stick figure is the plant's forward kinematics, and the
+"""rlg_sim.model.gear_geometry: the planar stick figure is the plant's forward kinematics, and the
 REP 103 link poses are the URDF's own, on a base that moves and rolls."""
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ import pytest
 import yourdfpy
 
 from rlg_sim import load_params
-from rlg_sim.gear_geometry import LINK_FRAMES, link_poses, quaternion_about_x, stick_figure
-from rlg_sim.plant import JOINT_NAMES, LEGS, MIRROR, foot_point
-from rlg_sim.urdf import gear_urdf
+from rlg_sim.model.gear_geometry import LINK_FRAMES, link_poses, quaternion_about_x, stick_figure
+from rlg_sim.model.plant import foot_point
+from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS, MIRROR
+from rlg_sim.views.urdf import gear_urdf
 
 
 def _matrix(position: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -34,7 +35,7 @@ def params():
 
 def test_feet_and_knees_are_the_plants(params):
     """At seeded random base poses and joint angles (a batch of 40), each foot and knee of
-    the stick figure is rlg_sim.plant.foot_point's."""
+    the stick figure is rlg_sim.model.plant.foot_point's."""
     rng = np.random.default_rng(21)
     n = 40
     base = rng.uniform(-1, 1, size=(n, 2))

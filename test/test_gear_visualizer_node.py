@@ -30,11 +30,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from rlg_nodes.gear_visualizer import DESCRIPTION_QOS, MARKERS_QOS, TRANSFORMS_QOS
 from rlg_sim import load_params
-from rlg_sim.gear_geometry import link_poses
-from rlg_sim.plant import JOINT_NAMES, Plant
-from rlg_sim.scene import FRAME_PARENTS, WORLD, contact_forces, resting_base
-from rlg_sim.terrain import terrain_from_params
-from rlg_sim.tilt_filter import quaternion_from_roll_pitch
+from rlg_sim.model.gear_geometry import link_poses
+from rlg_sim.model.plant import Plant
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.model.terrain import terrain_from_params
+from rlg_sim.model.tilt_filter import quaternion_from_roll_pitch
+from rlg_sim.views.scene import FRAME_PARENTS, WORLD, contact_forces, resting_base
 
 #: Generous: process start-up and DDS discovery take seconds on a loaded machine.
 DEADLINE_S = 60.0

@@ -15,12 +15,12 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 
 from rlg_nodes.commands.launch import run_sim_graph, start_nodes, stop_nodes, summarize
-from rlg_nodes.commands.sim import _print_summary
-from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params
-from rlg_sim.landing import run_landing
-from rlg_sim.metrics import settle_time
+from rlg_sim.loop.landing import run_landing
+from rlg_sim.loop.metrics import print_summary as _print_summary
+from rlg_sim.loop.metrics import settle_time
 
 P = load_params()
 

@@ -14,12 +14,12 @@ import yourdfpy
 from rosbags.highlevel import AnyReader
 
 from rlg_nodes.bags import bag_info, read_landing, repair
-from rlg_nodes.commands.urdf import urdf_for_file
+from rlg_nodes.ros.robot_description import urdf_for_file
 from rlg_sim import load_params
-from rlg_sim.config import default_config_path, read_sections
-from rlg_sim.gear_geometry import link_poses
-from rlg_sim.plant import JOINT_NAMES
-from rlg_sim.scene import FRAME_PARENTS, WORLD
+from rlg_sim.model.gear_geometry import link_poses
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.params.config import default_config_path, read_sections
+from rlg_sim.views.scene import FRAME_PARENTS, WORLD
 
 CONTRACT = {
     "imu/data_raw": "sensor_msgs/msg/Imu", "imu/data": "sensor_msgs/msg/Imu",
@@ -59,8 +59,8 @@ def test_launch_out_writes_the_bag_figures_and_summary(recorded):
                      "fig7_joint_torques.png", "params.yaml", "summary.json"]
     assert json.loads((out / "summary.json").read_text()) == summary
     # the run's own model parameters, as rlg sim --out keeps them (rlg animate reads them)
-    from rlg_sim.config import default_config_path
-    from rlg_sim.params import load_params
+    from rlg_sim.params.config import default_config_path
+    from rlg_sim.params.params import load_params
 
     assert load_params(out / "params.yaml") == load_params(default_config_path())
 

@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params
-from rlg_sim.metrics import leg_vertical_length
+from rlg_sim.loop.metrics import leg_vertical_length
 
 P = load_params()
 

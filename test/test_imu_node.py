@@ -23,7 +23,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
 
-from rlg_sim.units import STANDARD_GRAVITY_M_S2
+from rlg_sim.model.units import STANDARD_GRAVITY_M_S2
 
 REPO = Path(__file__).resolve().parent.parent
 ROLL, PITCH = 0.2, -0.1

@@ -1,11 +1,11 @@
-"""What the nodes accept before acting (rlg_nodes.input_checks): stamps and joint values."""
+"""What the nodes accept before acting (rlg_nodes.ros.input_checks): stamps and joint values."""
 
 import math
 
 import pytest
 
 from rlg_nodes.drivers import ax18_table as ax
-from rlg_nodes.input_checks import StampGate, joint_index, within
+from rlg_nodes.ros.input_checks import StampGate, joint_index, within
 
 JOINTS = ("left_hip", "left_knee", "right_hip", "right_knee")
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import LEVEL_TOLERANCE_RAD, run_landing
-from rlg_sim.leg import forward_kinematics
-from rlg_sim.terrain import terrain_from_params
+from rlg_sim.loop.landing import LEVEL_TOLERANCE_RAD, run_landing
+from rlg_sim.model.leg import forward_kinematics
+from rlg_sim.model.terrain import terrain_from_params
 
 PARAMS = load_params()
 
@@ -125,7 +125,7 @@ def test_batch_entries_equal_single_runs():
     params = [PARAMS.with_overrides({"terrain.slope_rad": a}) for a in slopes]
     singles = [run_landing(p, record=False, duration_s=2.5).metrics for p in params]
     batch = 3
-    from rlg_sim.terrain import Terrain
+    from rlg_sim.model.terrain import Terrain
 
     parts = [terrain_from_params(p.terrain) for p in params]
     terrain = Terrain(

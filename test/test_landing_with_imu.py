@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 from rlg_sim import load_params
-from rlg_sim.landing import run_landing
+from rlg_sim.loop.landing import run_landing
 
 PARAMS = load_params()
 
@@ -35,7 +35,7 @@ def test_landing_still_levels_on_the_estimate(landing):
 
 
 def test_imu_sees_gravity_and_the_roll_rate():
-    from rlg_sim.plant import Plant
+    from rlg_sim.model.plant import Plant
 
     plant = Plant(PARAMS)
     plant.state.roll[:] = 0.2
@@ -51,8 +51,8 @@ def test_imu_sees_gravity_and_the_roll_rate():
 def test_the_gyro_is_calibrated_under_the_models_gravity():
     """The gear waits for its gyro calibration in the simulated world, so the accelerometer
     feels the model's gravity (the file's gravity_m_s2, 9.81), not the unit g (9.80665)."""
-    from rlg_nodes.sim_imu import SimulatedImu
-    from rlg_sim.units import STANDARD_GRAVITY_M_S2
+    from rlg_nodes.simulated_gear.imu import SimulatedImu
+    from rlg_sim.model.units import STANDARD_GRAVITY_M_S2
 
     options = imu_options_from_config(None)
     options.pop("rate_hz")
@@ -93,7 +93,7 @@ def test_the_imu_samples_start_at_the_given_phase_of_their_period():
     """rlg fit runs its IMU chains at several sampling phases: phase 0.6 of the 5 ms
     period takes the first sample at 3 ms (the estimate level until then), then every
     5 ms; a phase outside [0, 1) is refused, naming it."""
-    from rlg_sim.plant import Plant
+    from rlg_sim.model.plant import Plant
 
     plant = Plant(PARAMS)
     sensor = ImuRollSensor(phase=0.6, **imu_options_from_config(None))

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rlg_nodes.latency import LatencyHistogram
+from rlg_nodes.ros.latency import LatencyHistogram
 
 
 def test_quantiles_match_numpy_within_one_bin():

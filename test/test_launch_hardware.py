@@ -18,7 +18,7 @@ from nodeproc import Client, stop
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
-from rlg_sim.config import default_config_path
+from rlg_sim.params.config import default_config_path
 
 pytestmark = pytest.mark.ros
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from rlg_nodes import launch_profiles as lp
-from rlg_sim.config import default_config_path
+from rlg_nodes.ros import launch_profiles as lp
+from rlg_sim.params.config import default_config_path
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -4,7 +4,7 @@ import pytest
 
 from rlg_nodes.commands.launch import summarize
 from rlg_sim import load_params
-from rlg_sim.landing import run_landing
+from rlg_sim.loop.landing import run_landing
 
 # A fast descent: some joint sits at the motor limit for a while, so that time counts too.
 PARAMS = load_params().with_overrides({"scenario.descent_rate_m_s": 1.6})

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.leg import (
+from rlg_sim.model.leg import (
     UnreachableTargetError,
     bias_forces,
     clamp_to_reach,

@@ -16,8 +16,8 @@ from std_srvs.srv import SetBool
 
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params
-from rlg_sim.leg import inverse_kinematics
-from rlg_sim.tilt_filter import quaternion_from_roll_pitch
+from rlg_sim.model.leg import inverse_kinematics
+from rlg_sim.model.tilt_filter import quaternion_from_roll_pitch
 
 P = load_params()
 

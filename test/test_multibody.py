@@ -1,4 +1,4 @@
-"""The coupled base-and-legs model (base.dynamics: multibody, rlg_sim.multibody).
+"""The coupled base-and-legs model (base.dynamics: multibody, rlg_sim.model.multibody).
 
 Checked on what the derivation must give, not on its own formulas: M against the kinetic
 energy of the point masses, the velocity terms, gravity and the foot forces against
@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import run_landing
-from rlg_sim.multibody import (
+from rlg_sim.loop.landing import run_landing
+from rlg_sim.loop.stepper import LandingStepper
+from rlg_sim.model.multibody import (
     _MAX_ITER,
     centre_of_mass,
     generalised_terms,
@@ -23,9 +24,8 @@ from rlg_sim.multibody import (
     mass_split,
     servo_solve4,
 )
-from rlg_sim.params import ConfigError
-from rlg_sim.plant import Plant
-from rlg_sim.stepper import LandingStepper
+from rlg_sim.model.plant import Plant
+from rlg_sim.params.params import ConfigError
 
 PARAMS = load_params()
 MB = PARAMS.with_overrides({"base.dynamics": "multibody"})

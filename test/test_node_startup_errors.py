@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rlg_nodes.ros_args import (
+from rlg_nodes.ros.ros_args import (
     logger_name,
     params_file_error,
     params_files,

@@ -27,8 +27,8 @@ from rlg_nodes.bags import (
     read_run_csv,
 )
 from rlg_sim import load_params
-from rlg_sim.metrics import LEVEL_TOLERANCE_RAD, leg_vertical_length, settle_time
-from rlg_sim.plant import JOINT_NAMES
+from rlg_sim.loop.metrics import LEVEL_TOLERANCE_RAD, leg_vertical_length, settle_time
+from rlg_sim.model.plant_arrays import JOINT_NAMES
 
 PARAMS = load_params()
 DT = PARAMS.control_dt

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from rlg_nodes.node_params import NODE_NAMES, all_params, node_params, section_values
-from rlg_sim.config import KNOWN_SECTIONS, ConfigError, default_config_path, read_sections
-from rlg_sim.param_table import MODEL, ParamDef
+from rlg_nodes.ros.node_params import NODE_NAMES, all_params, node_params, section_values
+from rlg_sim.params.config import KNOWN_SECTIONS, ConfigError, default_config_path, read_sections
+from rlg_sim.params.param_table import MODEL, ParamDef
 
 
 def test_every_key_in_the_file_is_in_the_table_and_the_reverse():

@@ -5,13 +5,13 @@ import os
 import subprocess
 import sys
 
-from rlg_nodes.priority import autogroup_nice
+from rlg_nodes.ros.priority import autogroup_nice
 
 PROBE = """
 import json, os, threading
 early = threading.Thread(target=threading.Event().wait, daemon=True)  # started before
 early.start()
-from rlg_nodes.priority import autogroup_nice, lower_priority
+from rlg_nodes.ros.priority import autogroup_nice, lower_priority
 main_nice = lower_priority(10)
 later = threading.Thread(target=threading.Event().wait, daemon=True)  # inherits
 later.start()

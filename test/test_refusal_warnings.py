@@ -22,9 +22,9 @@ from rlg_nodes.drivers.dynamixel_bus import DynamixelBus
 from rlg_nodes.emulators.ax18 import ServoBusEmulator
 from rlg_nodes.imu_node import ImuNode
 from rlg_nodes.level_controller import LevelControllerNode
-from rlg_nodes.ros_util import ThrottledLog
+from rlg_nodes.ros.ros_util import ThrottledLog
 from rlg_nodes.touchdown_detector import REFUSAL_REASONS, TouchdownDetectorNode
-from rlg_sim.plant import JOINT_NAMES
+from rlg_sim.model.plant_arrays import JOINT_NAMES
 
 SUFFIX = re.compile(r" \((\d+) more for reason (\w+) since the last such warning\)$")
 

@@ -12,7 +12,7 @@ from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 
-from rlg_nodes.ros_util import (
+from rlg_nodes.ros.ros_util import (
     StartupError,
     ThrottledLog,
     declare_parameters,
@@ -20,7 +20,7 @@ from rlg_nodes.ros_util import (
     spin_guarded,
     unknown_parameters,
 )
-from rlg_sim.param_table import ParamDef
+from rlg_sim.params.param_table import ParamDef
 
 SPECS = [
     ParamDef("t", "rate_hz", 200.0, "publish rate", 1.0, 1000.0, dynamic=True),

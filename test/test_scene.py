@@ -1,4 +1,4 @@
-"""rlg_sim.scene: the visualizer's transform tree is the URDF's, the drawn ground and forces
+"""rlg_sim.views.scene: the visualizer's transform tree is the URDF's, the drawn ground and forces
 are the terrain's, the placed base stands on its lowest foot."""
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ import pytest
 import yourdfpy
 
 from rlg_sim import load_params
-from rlg_sim.gear_geometry import link_poses, planar_to_world, stick_figure
-from rlg_sim.params import Params
-from rlg_sim.plant import JOINT_NAMES
-from rlg_sim.scene import (
+from rlg_sim.model.gear_geometry import link_poses, planar_to_world, stick_figure
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.model.terrain import terrain_from_params
+from rlg_sim.params.params import Params
+from rlg_sim.views.scene import (
     FRAME_PARENTS,
     WORLD,
     contact_forces,
@@ -28,8 +29,7 @@ from rlg_sim.scene import (
     roll_line,
     tree_transforms,
 )
-from rlg_sim.terrain import terrain_from_params
-from rlg_sim.urdf import gear_urdf
+from rlg_sim.views.urdf import gear_urdf
 
 
 def _matrix(position, quat) -> np.ndarray:

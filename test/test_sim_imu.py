@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from rlg_nodes.drivers.mpu6050 import Mounting
-from rlg_nodes.sim_imu import SimulatedImu
-from rlg_sim.units import STANDARD_GRAVITY_M_S2
+from rlg_nodes.simulated_gear.imu import SimulatedImu
+from rlg_sim.model.units import STANDARD_GRAVITY_M_S2
 
 G = STANDARD_GRAVITY_M_S2
 DT = 0.001

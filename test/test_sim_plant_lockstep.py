@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from rlg_nodes import sim_plant
 from rlg_nodes.sim_plant import SimPlant
-from rlg_sim.plant import JOINT_NAMES
+from rlg_sim.model.plant_arrays import JOINT_NAMES
 
 DEADLINE_S = 60.0
 

@@ -13,7 +13,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from rlg_nodes.sim_plant import NODE_PARAMS, SimPlant
-from rlg_sim.plant import JOINT_NAMES
+from rlg_sim.model.plant_arrays import JOINT_NAMES
 
 DEADLINE_S = 60.0
 
@@ -102,7 +102,7 @@ def test_the_imu_and_servos_are_built_from_the_files_sections(ros_env, monkeypat
     """As rlg sim builds it: chip range and rate from imu_node, not the defaults."""
     import yaml
 
-    from rlg_sim.config import default_config_path
+    from rlg_sim.params.config import default_config_path
 
     config = yaml.safe_load(default_config_path().read_text())
     config["imu_node"]["ros__parameters"].update(accel_range_g=16, rate_hz=100.0)

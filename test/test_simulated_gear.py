@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from rlg_nodes.drivers import ax18_table as ax
-from rlg_nodes.node_params import section_values
-from rlg_nodes.sim_imu import imu_options_from_config
+from rlg_nodes.ros.node_params import section_values
 from rlg_nodes.simulated_gear.answers import Hold, SampleAnswers
 from rlg_nodes.simulated_gear.gear import SimulatedGear, joint_limits
+from rlg_nodes.simulated_gear.imu import imu_options_from_config
 from rlg_nodes.simulated_gear.servo_link import PtyServoLink
 from rlg_nodes.simulated_gear.start_gate import StartGate
 from rlg_sim import load_params
-from rlg_sim.plant import JOINT_NAMES
-from rlg_sim.stepper import LandingStepper
+from rlg_sim.loop.stepper import LandingStepper
+from rlg_sim.model.plant_arrays import JOINT_NAMES
 
 PARAMS = load_params()
 #: the limits of the default file's servo_bridge section, as sim_plant builds them

@@ -1,4 +1,5 @@
-"""The one closed loop (rlg_sim.stepper) and the one set of landing metrics (rlg_sim.metrics)."""
+"""The one closed loop (rlg_sim.loop.stepper) and the one set of landing metrics
+(rlg_sim.loop.metrics)."""
 
 import math
 
@@ -6,14 +7,14 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import OUTCOMES, run_landing
-from rlg_sim.metrics import (
+from rlg_sim.loop.landing import OUTCOMES, run_landing
+from rlg_sim.loop.metrics import (
     settle_from_last,
     settle_time,
     summarize,
     time_where,
 )
-from rlg_sim.stepper import LandingStepper
+from rlg_sim.loop.stepper import LandingStepper
 
 PARAMS = load_params()
 DURATION = 3.0
@@ -83,7 +84,7 @@ def test_summary_from_recorded_series_is_the_streaming_one(landing):
 
 
 def test_summary_from_series_of_a_landing_on_the_imu():
-    from rlg_nodes.sim_imu import ImuRollSensor
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor
 
     run = run_landing(PARAMS, duration_s=DURATION, roll_sensor=ImuRollSensor())
     s = run.series
@@ -126,7 +127,7 @@ def test_the_compiled_loop_is_control_then_advance_bit_for_bit():
     the very metrics of n Python periods of control() + advance(), over a batch that mixes
     laws, terrains (slope, rough, deck, step), descent rates that saturate the torque and
     wind, and in chunks as run_landing calls it."""
-    from rlg_sim.sweep import SweepSpec, build_batch, expand_grid
+    from rlg_sim.studies.sweep import SweepSpec, build_batch, expand_grid
 
     params = PARAMS.with_overrides({"wind.gust_force_n": 3.0})
     grid, _ = expand_grid(params, SweepSpec(slopes_deg=[4.0, 20.0], descent_rates=[0.5, 1.6],
@@ -155,7 +156,7 @@ def test_with_the_imu_in_the_loop_only_the_samples_run_in_python():
     """run_landing on an IMU (what `rlg sim --json` runs): the sensor is called once per
     sample and the periods in between run compiled on its held estimate, with the very
     metrics (estimate errors included) of calling it every period."""
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 
     class Counted(ImuRollSensor):
         calls = 0

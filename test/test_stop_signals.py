@@ -6,7 +6,7 @@ import threading
 
 import pytest
 
-from rlg_nodes.stop_signals import StopRequest
+from rlg_nodes.ros.stop_signals import StopRequest
 
 
 def test_a_signal_sets_the_flag_and_a_second_interrupts():

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import OUTCOMES, run_landing
-from rlg_sim.sweep import SweepSpec, envelope_report, expand_grid, overrides_for, run_sweep
+from rlg_sim.loop.landing import OUTCOMES, run_landing
+from rlg_sim.studies.sweep import SweepSpec, envelope_report, expand_grid, overrides_for, run_sweep
 
 PARAMS = load_params()
 DURATION = 2.5

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import run_landing
-from rlg_sim.terrain import Terrain, ground_frame, rough_profile, terrain_from_params
+from rlg_sim.loop.landing import run_landing
+from rlg_sim.model.terrain import Terrain, ground_frame, rough_profile, terrain_from_params
 
 PARAMS = load_params()
 FLAT = PARAMS.with_overrides({"terrain.slope_rad": 0.0})

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from rlg_sim.tilt_filter import (
+from rlg_sim.model.tilt_filter import (
     YAW_VARIANCE_UNOBSERVABLE_RAD2,
     TiltEstimator,
     accel_roll_pitch,
     accel_trust,
     quaternion_from_roll_pitch,
 )
-from rlg_sim.units import STANDARD_GRAVITY_M_S2
+from rlg_sim.model.units import STANDARD_GRAVITY_M_S2
 
 G = STANDARD_GRAVITY_M_S2
 ACCEL_STD = 0.04  # m/s^2 per sample (MPU-6050 at 94 Hz bandwidth)

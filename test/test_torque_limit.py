@@ -1,7 +1,7 @@
 """The joint servos' torque limit: a joint held at the limit does not hold the other one.
 
 The servo law within a physics step is tau = clip(u - D qdd, -tmax, tmax) for each joint
-(rlg_sim.plant: the PD implicit in the step). When one joint of a leg saturates, the other
+(rlg_sim.model.plant: the PD implicit in the step). When one joint of a leg saturates, the other
 stays on its implicit PD unless it really needs more than the limit; otherwise it loses its
 damping, chatters between the limits and the landing depends on the physics step.
 """
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.landing import holding_torque, run_landing
-from rlg_sim.plant import Plant
+from rlg_sim.loop.landing import holding_torque, run_landing
+from rlg_sim.model.plant import Plant
 
 PARAMS = load_params()
 TMAX = PARAMS.joint_pid.max_torque
@@ -84,7 +84,7 @@ def test_plant_step_holds_the_knee_but_not_the_hip():
 def test_servo_solve_is_the_saturated_servo_law():
     """servo_solve returns M a = r + tau with tau = clip(u - D a) exactly (the solution is
     unique), over random loads and steps that reach every branch of the active set."""
-    from rlg_sim.plant import servo_solve
+    from rlg_sim.model.plant import servo_solve
 
     plant = Plant(PARAMS)
     rng = np.random.default_rng(12)
@@ -118,7 +118,7 @@ def test_servo_solve_is_the_saturated_servo_law():
 
 def test_servo_solve_below_the_limit_is_the_implicit_pd():
     """Within the limit the torque is u - D a of the implicit PD, as before."""
-    from rlg_sim.plant import servo_solve
+    from rlg_sim.model.plant import servo_solve
 
     M = _leg_mass_matrix(Plant(PARAMS), -1.29)
     D = KD * 5e-4 + KP * 2.5e-7

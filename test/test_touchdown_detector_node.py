@@ -17,7 +17,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
-from rlg_sim.plant import JOINT_NAMES
+from rlg_sim.model.plant_arrays import JOINT_NAMES
 
 #: Generous: process start-up and DDS discovery take seconds on a loaded machine.
 DEADLINE_S = 60.0
@@ -240,7 +240,7 @@ def test_a_running_node_writes_its_stacks_on_sigusr1_and_runs_on(ros_env, tmp_pa
     the node's log (faulthandler, from run_node), and the node unharmed by the asking."""
     import signal
 
-    from rlg_nodes.ros_util import DUMP_STACKS_SIGNAL
+    from rlg_nodes.ros.ros_util import DUMP_STACKS_SIGNAL
 
     proc = start("rlg_nodes.touchdown_detector", ros_env, tmp_path, "touchdown_detector")
     log = tmp_path / "touchdown_detector.log"

@@ -1,4 +1,4 @@
-"""The gear's URDF (rlg_sim.urdf, `rlg urdf`, urdf/rlg.urdf) as a URDF library reads it:
+"""The gear's URDF (rlg_sim.views.urdf, `rlg urdf`, urdf/rlg.urdf) as a URDF library reads it:
 its joints, its masses, and its feet where the model puts them."""
 
 from __future__ import annotations
@@ -15,9 +15,10 @@ import yourdfpy
 from conftest import REPO
 
 from rlg_sim import load_params
-from rlg_sim.config import default_config_path
-from rlg_sim.plant import JOINT_NAMES, LEGS, MIRROR, foot_point
-from rlg_sim.urdf import gear_urdf
+from rlg_sim.model.plant import foot_point
+from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS, MIRROR
+from rlg_sim.params.config import default_config_path
+from rlg_sim.views.urdf import gear_urdf
 
 CHECKED_IN = REPO / "urdf" / "rlg.urdf"
 
@@ -37,7 +38,7 @@ def _load(text: str) -> yourdfpy.URDF:
 
 
 def _model_points(q: np.ndarray, params) -> dict[str, np.ndarray]:
-    """Knee and foot of each leg by rlg_sim.plant.foot_point (base level at the origin),
+    """Knee and foot of each leg by rlg_sim.model.plant.foot_point (base level at the origin),
     mapped into base_link: planar (x right, y up) -> (0, -x, y)."""
     leg, hips = params.leg, (-params.base.length / 2, params.base.length / 2)
     out = {}
@@ -136,7 +137,7 @@ def test_total_mass_and_roll_inertia_are_the_files(default_text):
     links = [link for link in robot.robot.links if link.inertial is not None]
     assert sum(link.inertial.mass for link in links) == pytest.approx(params.base.mass,
                                                                       rel=1e-12)
-    from rlg_sim.leg import inverse_kinematics
+    from rlg_sim.model.leg import inverse_kinematics
 
     t1, t2 = (float(a) for a in inverse_kinematics(params.foot_x, params.foot_y, params.leg))
     robot.update_cfg(dict(zip(JOINT_NAMES, (t1, t2, t1, t2), strict=True)))

@@ -1,6 +1,6 @@
 """Comparing landings: a bag's signals as a Trace, and two landings aligned at touchdown.
 
-- :func:`to_trace`: the :class:`rlg_sim.figures.Trace` of Figures 5-7 from a landing read
+- :func:`to_trace`: the :class:`rlg_sim.views.figures.Trace` of Figures 5-7 from a landing read
   back from a bag; :func:`aligned`, a trace with touchdown at 0 s (bags and runs alike).
 - :func:`compare`: two landings aligned at touchdown, per signal RMS and peak difference, lag
   by cross-correlation (:func:`lag_by_xcorr`) and the settle time (:func:`settle_time`) of
@@ -17,10 +17,10 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from rlg_sim import metrics
-from rlg_sim.figures import Trace
-from rlg_sim.metrics import LEVEL_TOLERANCE_RAD
-from rlg_sim.plant import JOINT_NAMES, LEGS
+from rlg_sim.loop import metrics
+from rlg_sim.loop.metrics import LEVEL_TOLERANCE_RAD
+from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS
+from rlg_sim.views.figures import Trace
 
 from .format import BagError
 from .reading import LandingSignals
@@ -111,7 +111,7 @@ def settle_time(t: NDArray, x: NDArray, band: float, target: float | None = None
     """Time [s] from t = 0 after which |x - target| stays within band to the end; None when
     the signal is outside the band at the end. target None: the final value. t is
     touchdown-aligned (settle before 0 counts 0). The landing's own rule
-    (rlg_sim.metrics.settle_time), so `rlg compare` and `rlg sim` report the same settle."""
+    (rlg_sim.loop.metrics.settle_time), so `rlg compare` and `rlg sim` report the same settle."""
     settle = metrics.settle_time(t, x, band, target=target)
     return settle if math.isfinite(settle) else None
 

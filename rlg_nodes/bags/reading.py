@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from rlg_sim.plant import JOINT_NAMES, LEGS
+from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS
 
 from .format import BagError, typestore
 
@@ -150,12 +150,12 @@ def read_landing(path: Path, leg=None, roll_source: str = "auto") -> LandingSign
     (sim/roll when recorded, else imu).
     Topics are matched by their contract name under any namespace.
     """
-    from rlg_sim.metrics import leg_vertical_length
+    from rlg_sim.loop.metrics import leg_vertical_length
 
     if roll_source not in ("auto", "sim", "imu"):
         raise BagError(f"roll source {roll_source!r}: expected auto, sim or imu")
     if leg is None:
-        from rlg_sim.params import load_params
+        from rlg_sim.params.params import load_params
 
         leg = load_params().leg
     info = bag_info(path)

@@ -5,7 +5,7 @@ An input is one of three kinds (:func:`classify`):
 - ``"bag"``: a rosbag2 directory (``metadata.yaml`` or an ``.mcap`` file), read by
   :func:`.reading.read_landing`;
 - ``"sim_run"``: an ``rlg sim --out`` directory, its ``landing.csv`` read by
-  :func:`rlg_sim.figures.read_csv` (:func:`read_run_csv`);
+  :func:`rlg_sim.views.figures.read_csv` (:func:`read_run_csv`);
 - ``"launch_run"``: an ``rlg launch ... --out`` directory, its bag ``bag/`` read as a bag.
 
 Both readers end in the same Trace, aligned by the same :func:`.comparing.aligned` at the
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rlg_sim.figures import Trace, read_csv, trace_from_series
-from rlg_sim.params import Params
+from rlg_sim.params.params import Params
+from rlg_sim.views.figures import Trace, read_csv, trace_from_series
 
 from .comparing import aligned, to_trace
 from .format import BagError
@@ -86,7 +86,7 @@ def classify(path: Path) -> LandingInput:
 
 
 #: The parameter file a run directory keeps of the gear and scenario it ran (written by
-#: `rlg sim --out`, rlg_sim.params.save_params); runs from before it have none.
+#: `rlg sim --out`, rlg_sim.params.params.save_params); runs from before it have none.
 RUN_PARAMS = "params.yaml"
 
 
@@ -106,7 +106,7 @@ def read_run_csv(csv_path: Path, label: str, roll_source: str = "auto") -> Trace
     read_landing takes them from a bag). The efforts [N m] are what the servos report (the
     CSV's reported effort; its joint torque in a CSV from before the servo models), as in a
     bag's joint_states. The leg lengths are the run's own (its
-    rlg_sim.metrics.leg_vertical_length, written to the CSV with the run's leg), so they do
+    rlg_sim.loop.metrics.leg_vertical_length, written to the CSV with the run's leg), so they do
     not depend on the parameter file given to `rlg plot`. touchdown_s is the detected
     touchdown: the end of the first control period with the level controller on (None
     when it never switched on).
@@ -203,7 +203,7 @@ def load_landings(paths: Sequence[Path], labels: Sequence[str] | None = None, *,
     the run has one, else `config` (default: the package's). A bag's leg lengths for the
     forward kinematics are those parameters' too. Otherwise as load_traces.
     """
-    from rlg_sim.params import load_params
+    from rlg_sim.params.params import load_params
 
     inputs = [classify(p) for p in paths]
     names = list(labels) if labels is not None else default_labels(inputs)

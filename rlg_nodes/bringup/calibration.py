@@ -15,12 +15,12 @@ device access: rlg_nodes/commands/calibrate.py reads the devices and calls these
   controller's extreme targets (posture with the legs max_height_change longer and shorter)
   must lie inside them.
 - Touchdown (``calibrate_touchdown``): the efforts with the gear hanging (servos holding, no
-  contact) run through the detector itself (rlg_sim.touchdown); the largest departure of its
+  contact) run through the detector itself (rlg_sim.model.touchdown); the largest departure of its
   signal from its own baseline is what flight noise looks like to it, and the suggested
   threshold keeps a margin above that and above the noise.
 
 Every result lists its ``problems`` (each with the fix) and the parameter-file values it
-found, ``values`` {section: {dotted key: value}}, for printing or rlg_sim.config_edit.
+found, ``values`` {section: {dotted key: value}}, for printing or rlg_sim.params.config_edit.
 """
 
 from __future__ import annotations
@@ -34,10 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from rlg_nodes.drivers.ax18_table import servo_range_rad
 from rlg_nodes.drivers.mpu6050 import Mounting
-from rlg_sim.controllers import LevelController
-from rlg_sim.params import Params
-from rlg_sim.plant import JOINT_NAMES
-from rlg_sim.touchdown import TouchdownDetector
+from rlg_sim.model.controllers import LevelController
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.model.touchdown import TouchdownDetector
+from rlg_sim.params.params import Params
 
 #: Sensor axes by index, for naming an axis with its sign ("+z", "-y").
 AXES = "xyz"
@@ -312,7 +312,7 @@ def calibrate_touchdown(efforts: ArrayLike, dt: float, params: Params,
 
 def value_lines(values: dict[str, dict[str, object]]) -> list[str]:
     """The values as parameter-file lines to paste, section by section."""
-    from rlg_sim.config_edit import format_value
+    from rlg_sim.params.config_edit import format_value
 
     def emit(tree: dict, depth: int) -> None:
         for key, value in tree.items():

@@ -19,7 +19,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from rlg_sim.animation import DEFAULT_FPS, DEFAULT_SIZE
+    from rlg_sim.views.animation import DEFAULT_FPS, DEFAULT_SIZE
 
     p = sub.add_parser(
         "animate", help="animate landings (stick figure, contact forces, roll) as GIF or MP4",
@@ -73,14 +73,14 @@ def progress_printer(stream=None):
 
 def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, given_labels, load_landings
-    from rlg_sim.animation import (
+    from rlg_sim.params.config import ConfigError
+    from rlg_sim.views.animation import (
         AnimationError,
         animate,
         check_playback,
         check_size,
         output_format,
     )
-    from rlg_sim.config import ConfigError
 
     try:
         # The cheap checks first: a bad name or speed is refused before any input is read.

@@ -66,7 +66,7 @@ def run(args: argparse.Namespace, wait: Callable[[str], None] | None = None,
     """The command; `wait` shows a prompt and returns when the user is ready (default: Enter
     on stdin), `imu_bus` replaces the IMU's bus (an I2cBus: tests pass an emulator)."""
     from rlg_nodes.bringup.calibration import CalibrationRefusedError
-    from rlg_sim.config import ConfigError, default_config_path
+    from rlg_sim.params.config import ConfigError, default_config_path
 
     args.config = args.config if args.config is not None else default_config_path()
     wait = wait if wait is not None else _wait_for_enter
@@ -113,7 +113,7 @@ def _imu_driver(p: dict[str, Any], bus: Any) -> Iterator[Any]:
     """The MPU-6050 of imu_node's parameters, with no offset or bias applied (raw means)."""
     from rlg_nodes.drivers import mpu6050_registers as regs
     from rlg_nodes.drivers.mpu6050 import Mounting, Mpu6050, Mpu6050Error
-    from rlg_sim.tilt_filter import specific_force_at_rest
+    from rlg_sim.model.tilt_filter import specific_force_at_rest
 
     own = bus is None
     name = p["i2c_device_path"] or f"/dev/i2c-{p['i2c_bus']}"
@@ -153,8 +153,8 @@ def _imu_driver(p: dict[str, Any], bus: Any) -> Iterator[Any]:
 def _imu(args: argparse.Namespace, bus: Any) -> tuple[Any, dict[str, Any]]:
     from rlg_nodes.bringup.calibration import as_floats, calibrate_imu
     from rlg_nodes.drivers.mpu6050 import Mounting, Mpu6050Error
-    from rlg_nodes.node_params import node_values
-    from rlg_sim.params import load_params
+    from rlg_nodes.ros.node_params import node_values
+    from rlg_sim.params.params import load_params
 
     p = node_values(args.config, "imu_node")
     gravity = load_params(args.config).leg.g
@@ -196,7 +196,7 @@ def _servo_bus(args: argparse.Namespace) -> Iterator[tuple[Any, Any, dict[str, A
     parameters; torque off when it closes (the servos' safe state, fault_action aside). The
     file's offsets and limits are not checked here: they are what is being calibrated."""
     from rlg_nodes.drivers.dynamixel_bus import BusConfig, BusError, DynamixelBus
-    from rlg_nodes.node_params import node_values
+    from rlg_nodes.ros.node_params import node_values
 
     p = node_values(args.config, "servo_bridge")
     if args.port is not None:
@@ -227,7 +227,7 @@ def _feedback(bus: Any, ids: list[int]) -> list[Any]:
 
 def _joints(args: argparse.Namespace, wait: Callable[[str], None]) -> tuple[Any, dict]:
     from rlg_nodes.bringup.calibration import as_floats, calibrate_joints, named_pose
-    from rlg_sim.params import load_params
+    from rlg_sim.params.params import load_params
 
     params = load_params(args.config)
     pose_a = named_pose(args.pose, params)
@@ -254,8 +254,8 @@ def _joints(args: argparse.Namespace, wait: Callable[[str], None]) -> tuple[Any,
 def _touchdown(args: argparse.Namespace) -> tuple[Any, dict]:
     from rlg_nodes.bringup.calibration import as_floats, calibrate_touchdown
     from rlg_nodes.drivers.dynamixel_bus import BusError
-    from rlg_nodes.node_params import node_values
-    from rlg_sim.params import load_params
+    from rlg_nodes.ros.node_params import node_values
+    from rlg_sim.params.params import load_params
 
     params = load_params(args.config)
     detector = node_values(args.config, "touchdown_detector")
@@ -288,9 +288,9 @@ def _touchdown(args: argparse.Namespace) -> tuple[Any, dict]:
 # -- output -----------------------------------------------------------------------------------
 def _write(path: Path, values: dict[str, dict[str, object]], kind: str) -> Path:
     """Set the values in the parameter file at path, then check it still loads."""
-    from rlg_nodes.node_params import section_values
-    from rlg_sim.config_edit import set_values
-    from rlg_sim.params import load_params
+    from rlg_nodes.ros.node_params import section_values
+    from rlg_sim.params.config_edit import set_values
+    from rlg_sim.params.params import load_params
 
     text = path.read_text()
     note = f"rlg calibrate {kind}, {time.strftime('%Y-%m-%d %H:%M')}"

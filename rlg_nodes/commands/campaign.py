@@ -9,8 +9,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from rlg_nodes.stop_signals import StopRequest
-from rlg_sim.config import ConfigError
+from rlg_nodes.ros.stop_signals import StopRequest
+from rlg_sim.params.config import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -96,11 +96,11 @@ def _print_report(rep: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.node_params import load_model_params
-    from rlg_sim.campaign import DEFAULT_CHUNK, prepare, run_campaign
-    from rlg_sim.campaign_spec import SpecError, load_spec
-    from rlg_sim.campaign_stats import report
-    from rlg_sim.params import save_params
+    from rlg_nodes.ros.node_params import load_model_params
+    from rlg_sim.params.params import save_params
+    from rlg_sim.studies.campaign import DEFAULT_CHUNK, prepare, run_campaign
+    from rlg_sim.studies.campaign_spec import SpecError, load_spec
+    from rlg_sim.studies.campaign_stats import report
 
     from .sweep import ProgressBar
 
@@ -181,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
     config_arg = str(config) if config is not None else None
     rep = report(result, config_arg)
     if out is not None:
-        from rlg_sim.campaign_figures import write_outputs
+        from rlg_sim.studies.campaign_figures import write_outputs
 
         rep["files"] = [str(f) for f in write_outputs(result, rep, out)]
     if args.json:

@@ -64,7 +64,7 @@ def _table(c: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, classify, compare, given_labels, load_traces
-    from rlg_sim.config import ConfigError
+    from rlg_sim.params.config import ConfigError
 
     inputs = [args.a, args.b]
     try:

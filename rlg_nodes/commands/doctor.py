@@ -65,8 +65,8 @@ def run(args: argparse.Namespace, **seams: Any) -> int:
     i2c_dev_dir, latency_root, between_reads: the tests' emulated devices)."""
     from rlg_nodes.bringup import doctor
     from rlg_nodes.drivers.ax18_table import SDK_BAUD_RATES
-    from rlg_nodes.node_params import section_values
-    from rlg_sim.config import ConfigError, default_config_path
+    from rlg_nodes.ros.node_params import section_values
+    from rlg_sim.params.config import ConfigError, default_config_path
 
     path = args.config if args.config is not None else default_config_path()
     try:

@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.stop_signals import StopRequest
+    from rlg_nodes.ros.stop_signals import StopRequest
 
     # SIGINT and SIGTERM (launchers and test harnesses send both) only set a flag from here
     # on: one that comes while the pty is being set up, or while the path is being printed,

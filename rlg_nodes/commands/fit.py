@@ -1,7 +1,7 @@
 """`rlg fit`: calibrate the model's parameters against recorded landings.
 
 The command reads the landings (bags, `rlg sim --out` and `rlg launch ... --out` run
-directories) as the prototype records them, calls rlg_sim.fit.fit and writes what it found:
+directories) as the prototype records them, calls rlg_sim.studies.fit.fit and writes what it found:
 a table (or `--json`), and with `--out` the calibrated parameter file, fit.json and Figures
 5-7 of each landing with the model before and after. ROS-free (bags are read with rosbags).
 """
@@ -86,7 +86,7 @@ def touchdown_detector_of(config: Path | None, params: Any) -> tuple[Any, tuple[
     """The detector read_recorded finds a landing's touchdown with: (params.touchdown, the
     watched joints, the baseline's time constant [s]) from `config`'s touchdown_detector
     section (the package's file when None), as the node runs it."""
-    from rlg_nodes.node_params import section_values
+    from rlg_nodes.ros.node_params import section_values
 
     td_node = section_values(config, "touchdown_detector")
     return (params.touchdown, (0, 1) if td_node["watch_knees"] else (0,),
@@ -95,14 +95,14 @@ def touchdown_detector_of(config: Path | None, params: Any) -> tuple[Any, tuple[
 
 def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
                   detector: tuple[Any, tuple[int, ...], float] | None = None):
-    """One input as an rlg_sim.fit.RecordedLanding: only what the prototype records.
+    """One input as an rlg_sim.studies.fit.RecordedLanding: only what the prototype records.
 
     A bag: imu/data (or imu/roll), joint_states and touchdown (BagError naming the missing
     ones); a run directory of `rlg sim --out`: its measured roll (roll_measured_rad), joint
     positions and reported efforts, and its scenario from its params.yaml. BagError when it
     has no detected touchdown. detector: (TouchdownParams, watched joints, baseline time
     constant [s]) to find the touchdown again on the recorded efforts
-    (rlg_sim.touchdown.first_touchdown), as the fit's model finds its own: a bag's
+    (rlg_sim.model.touchdown.first_touchdown), as the fit's model finds its own: a bag's
     `touchdown` message is timed by when it reached the recorder, which a loaded machine
     delays, and a run marks the period after the decision; the sample decided on is not.
     """
@@ -110,8 +110,8 @@ def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
     from rlg_nodes.bags.comparing import aligned, to_trace
     from rlg_nodes.bags.reading import _suffix_match
     from rlg_nodes.bags.runs import read_run_csv, run_params_file
-    from rlg_sim.fit import SCENARIO_KEYS, RecordedLanding, value_of
-    from rlg_sim.params import load_params
+    from rlg_sim.params.params import load_params
+    from rlg_sim.studies.fit import SCENARIO_KEYS, RecordedLanding, value_of
 
     landing = classify(path)
     scenario: dict[str, float] = {}
@@ -135,7 +135,7 @@ def read_recorded(path: Path, label: str, leg: Any, tmp: Path, notes: list[str],
         trace = to_trace(read_landing(bag, leg=leg, roll_source="imu"), label, align=False)
         no_td = f"{path}: no touchdown in the bag (touchdown never true)"
     if detector is not None and trace.touchdown_s is not None:
-        from rlg_sim.touchdown import first_touchdown
+        from rlg_sim.model.touchdown import first_touchdown
 
         # (a run marks the period its level controller switched on, one after the decision)
         again = first_touchdown(trace.t, trace.tau, *detector)
@@ -152,10 +152,10 @@ def _model_trace(params, values: dict[str, float], landing, label: str, sensor=N
     recording's; None if it never touches."""
     import numpy as np
 
-    from rlg_sim.figures import trace_from_series
-    from rlg_sim.fit import model_inputs, model_touchdown
-    from rlg_sim.landing import run_landing
-    from rlg_sim.plant import Plant
+    from rlg_sim.loop.landing import run_landing
+    from rlg_sim.model.plant import Plant
+    from rlg_sim.studies.fit import model_inputs, model_touchdown
+    from rlg_sim.views.figures import trace_from_series
 
     own = {k: v for k, v in landing.scenario.items() if k not in values}
     prm, cond = model_inputs(params, {**own, **values})
@@ -179,12 +179,12 @@ def _write_out(out: Path, result, params, config: Path, landings, traces, data_n
     """calibrated.yaml (the file with the fitted values, each marked), fit.json and
     Figures 5-7 per landing (recorded, model before, model after; the model on a fresh
     sensor() roll when given, else on the true roll)."""
-    from rlg_sim.batch_inputs import entry_values
-    from rlg_sim.config_edit import set_values
-    from rlg_sim.figures import TIME_FROM_TOUCHDOWN, write_figures
-    from rlg_sim.fit import SERVO_SLOPES, file_value, value_of
-    from rlg_sim.param_table import MODEL
-    from rlg_sim.params import load_params
+    from rlg_sim.params.config_edit import set_values
+    from rlg_sim.params.param_table import MODEL
+    from rlg_sim.params.params import load_params
+    from rlg_sim.studies.batch_inputs import entry_values
+    from rlg_sim.studies.fit import SERVO_SLOPES, file_value, value_of
+    from rlg_sim.views.figures import TIME_FROM_TOUCHDOWN, write_figures
 
     out.mkdir(parents=True, exist_ok=True)
     fitted = doc["fitted"]
@@ -256,9 +256,9 @@ class _Progress:
 def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, default_labels
     from rlg_nodes.bags.runs import classify
-    from rlg_nodes.node_params import load_model_params
-    from rlg_sim.config import ConfigError, default_config_path
-    from rlg_sim.fit import FitError, fit, parse_keys, parse_window
+    from rlg_nodes.ros.node_params import load_model_params
+    from rlg_sim.params.config import ConfigError, default_config_path
+    from rlg_sim.studies.fit import FitError, fit, parse_keys, parse_window
 
     def fail(msg: str) -> int:
         print(f"rlg fit: {msg}", file=sys.stderr)
@@ -294,7 +294,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"rlg fit: note: {n}", file=sys.stderr)
     if not landings:
         return fail("no landing with a detected touchdown to fit")
-    from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+    from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 
     try:
         options = imu_options_from_config(None if args.config is None else str(args.config))
@@ -317,7 +317,7 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
     doc = result.as_json()
     if args.out is not None:
-        from rlg_sim.figures import Trace
+        from rlg_sim.views.figures import Trace
 
         full = {**doc, "data": names, "window_s": list(window),
                 "noise_scales": result.problem.scales, "notes": notes,
@@ -347,7 +347,7 @@ def _recorded_trace(lnd, params, trace_cls):
     """A RecordedLanding as a Trace for the figures (its leg lengths from its joints)."""
     import numpy as np
 
-    from rlg_sim.metrics import leg_vertical_length
+    from rlg_sim.loop.metrics import leg_vertical_length
 
     n = len(lnd.t)
     return trace_cls(label=f"{lnd.label} (recorded)", t=lnd.t, roll=lnd.roll,

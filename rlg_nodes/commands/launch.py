@@ -1,13 +1,13 @@
 """`rlg launch sim|hardware`: start a profile's nodes as processes; for sim, run one landing.
 
-The profile's nodes (rlg_nodes.launch_profiles) run as separate processes with the parameter
+The profile's nodes (rlg_nodes.ros.launch_profiles) run as separate processes with the parameter
 file. Both profiles include the gear_visualizer
 (RViz/Foxglove topics) unless `--no-visualizer`. `sim` runs until the scenario's duration in
 sim time has passed, stops every node
 (SIGINT, then SIGTERM, then SIGKILL), and prints the landing summary of `rlg sim`, measured
 from the topics of the run (sim/base_pose, sim/contact/*, sim/slip, joint_states, touchdown,
 imu/roll). `hardware` brings imu_node and servo_bridge up through their lifecycle, one
-transition at a time (rlg_nodes.commands.bring_up), runs until Ctrl-C or --duration, and
+transition at a time (rlg_nodes.bringup.lifecycle), runs until Ctrl-C or --duration, and
 takes them down in reverse order. Node output goes to log files (path on stderr).
 """
 
@@ -17,7 +17,6 @@ import argparse
 import json
 import math
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -26,9 +25,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from rlg_sim.config import ConfigError
+from rlg_nodes.ros.node_processes import (
+    STOPPED_CODES,
+    exit_report,
+    start_nodes,
+    stop_nodes,
+    wait_started_or_exited,
+)
+from rlg_sim.params.config import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,111 +73,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-# -- processes ---------------------------------------------------------------------------------
-
-def start_nodes(profile_name: str, params_file: Path, log_dir: Path,
-                extra: dict[str, list[str]] | None = None,
-                env: dict[str, str] | None = None,
-                only: tuple[str, ...] | None = None,
-                record: Path | None = None,
-                visualizer: bool = True) -> dict[str, subprocess.Popen]:
-    """Start each node of the profile (or those named in `only`); {executable: process}.
-
-    record: also start bag_recorder writing that bag directory. visualizer: False leaves the
-    gear_visualizer out.
-    """
-    from rlg_nodes import launch_profiles as lp
-
-    log_dir.mkdir(parents=True, exist_ok=True)
-    procs = {}
-    specs = list(lp.profile(profile_name, visualizer))
-    if record is not None:
-        record = Path(record).absolute()
-        bag_params = log_dir / "bag_recorder.yaml"
-        bag_params.write_text(yaml.safe_dump({"bag_recorder": {"ros__parameters": {
-            "output_dir": str(record.parent), "bag_name": record.name}}}))
-        extra = {**(extra or {}), "bag_recorder": ["--params-file", str(bag_params)]}
-        specs.append(lp.RECORDER[profile_name])
-    for spec in specs:
-        if only is not None and spec.executable not in only:
-            continue
-        log = (log_dir / f"{spec.executable}.log").open("w")
-        procs[spec.executable] = subprocess.Popen(
-            lp.command(spec, params_file, (extra or {}).get(spec.executable)),
-            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env=lp.environment(profile_name, env), start_new_session=True)
-    return procs
-
-
-#: Exit codes of a node stopped by stop_nodes' signals (run_node returns 0 on SIGINT/SIGTERM).
-_STOPPED_CODES = (0, -signal.SIGINT, -signal.SIGTERM, -signal.SIGKILL)
-
-
-def first_error_line(log_text: str) -> str:
-    """The line of a node's log that says why it stopped: its first [FATAL] or [ERROR] line,
-    else its last line (a traceback's is the exception)."""
-    lines = [line.strip() for line in log_text.splitlines() if line.strip()]
-    for line in lines:
-        if line.startswith(("[FATAL]", "[ERROR]")):
-            return line
-    return lines[-1] if lines else "(no output)"
-
-
-def exit_report(codes: dict[str, int], log_dir: Path) -> list[str]:
-    """'NAME exited with CODE: first error line' for each node in `codes` (its log file is
-    log_dir/NAME.log, as start_nodes writes it)."""
-    return [f"{name} exited with {code}: {first_error_line(_read_log(log_dir, name))}"
-            for name, code in codes.items()]
-
-
-#: What run_node logs once a node has started (rlg_nodes.ros_util.run_node).
-READY_MARK = "]: ready ("
-
-
-def wait_started_or_exited(procs: dict[str, subprocess.Popen], log_dir: Path,
-                           timeout_s: float = 60.0) -> None:
-    """Wait until each node has exited or logged that it started (READY_MARK in its log), at
-    most timeout_s: when one node fails at start-up, the others that fail too are then
-    reported as well, not stopped while they start."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        starting = [n for n, p in procs.items() if p.poll() is None
-                    and READY_MARK not in _read_log(log_dir, n)]
-        if not starting:
-            return
-        time.sleep(0.1)
-
-
-def _read_log(log_dir: Path, name: str) -> str:
-    """The node's log so far (start_nodes writes log_dir/NAME.log), "" if there is none."""
-    try:
-        return (log_dir / f"{name}.log").read_text(errors="replace")
-    except OSError:
-        return ""
-
-
-def stop_nodes(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> dict[str, int]:
-    """SIGINT every node, then SIGINT again, SIGTERM and SIGKILL for the ones still running,
-    grace_s apart. Before the SIGKILL a node is asked for its threads' stacks (SIGUSR1,
-    ros_util.DUMP_STACKS_SIGNAL), which it writes to its log: where its stop hung."""
-    from rlg_nodes.ros_util import DUMP_STACKS_SIGNAL
-
-    for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        alive = [p for p in procs.values() if p.poll() is None]
-        if not alive:
-            break
-        if sig == signal.SIGKILL:
-            for proc in alive:
-                proc.send_signal(DUMP_STACKS_SIGNAL)
-            time.sleep(0.5)  # (the dump is written by a C handler: at once)
-        for proc in alive:
-            proc.send_signal(sig)
-        deadline = time.monotonic() + grace_s
-        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
-            time.sleep(0.05)
-    return {name: p.wait() for name, p in procs.items()}
-
-
 # -- monitoring and the summary ---------------------------------------------------------------
 
 class Recorder:
@@ -194,8 +94,8 @@ class Recorder:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, Float64, Float64MultiArray
 
-        from rlg_nodes.touchdown_detector import LATCHED_QOS, STATE_QOS
-        from rlg_sim.plant import LEGS
+        from rlg_nodes.ros.topics import LATCHED_QOS, STATE_QOS
+        from rlg_sim.model.plant_arrays import LEGS
 
         self.node = node
         self.series: dict[str, list] = {k: [] for k in (
@@ -225,13 +125,13 @@ class Recorder:
         self.series[key].append((self.now(), value))
 
     def _on_pose(self, msg: Any) -> None:
-        from rlg_nodes.level_controller import roll_from_quaternion
+        from rlg_nodes.ros.imu_msgs import roll_from_quaternion
 
         o = msg.pose.orientation
         self.series["roll"].append((_stamp_s(msg), roll_from_quaternion(o.x, o.y, o.z, o.w)))
 
     def _on_js(self, msg: Any) -> None:
-        from rlg_sim.plant import JOINT_NAMES
+        from rlg_sim.model.plant_arrays import JOINT_NAMES
 
         index = {n: i for i, n in enumerate(msg.name)}
         if all(n in index for n in JOINT_NAMES):
@@ -248,9 +148,9 @@ def _stamp_s(msg: Any) -> float:
 def summarize(series: dict[str, list], params: Any, duration: float, wall_s: float) -> dict:
     """The `rlg sim` summary from recorded topics (times in sim seconds).
 
-    The topics' samples go to rlg_sim.metrics.summarize, the headless run's own formulas.
+    The topics' samples go to rlg_sim.loop.metrics.summarize, the headless run's own formulas.
     """
-    from rlg_sim import metrics
+    from rlg_sim.loop import metrics
 
     def arr(key: str, width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         rows = series[key]
@@ -373,8 +273,8 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
     import rclpy
     from rclpy.parameter import Parameter
 
-    from rlg_nodes import launch_profiles as lp
-    from rlg_nodes.ros_util import make_executor
+    from rlg_nodes.ros import launch_profiles as lp
+    from rlg_nodes.ros.ros_util import make_executor
 
     procs = start_nodes("sim", params_file, log_dir, env=env, record=record,
                         visualizer=visualizer, extra={
@@ -405,7 +305,7 @@ def run_sim_graph(params_file: Path, duration: float, rtf: float, log_dir: Path,
         rclpy.try_shutdown()
         if isinstance(exc, GraphNotReadyError) and exc.exited:
             # the ones that stopped by themselves, also while the others were stopped
-            failed = {n: c for n, c in codes.items() if n in exc.exited or c not in _STOPPED_CODES}
+            failed = {n: c for n, c in codes.items() if n in exc.exited or c not in STOPPED_CODES}
             raise GraphNotReadyError("\n  ".join(
                 ["nodes exited before the landing started:", *exit_report(failed, log_dir)]),
                 failed) from exc
@@ -469,8 +369,8 @@ def _drain(rec: Recorder, executor: Any, quiet_s: float = 0.3, limit_s: float = 
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_sim.config import default_config_path
-    from rlg_sim.params import load_params
+    from rlg_sim.params.config import default_config_path
+    from rlg_sim.params.params import load_params
 
     params_file = args.config if args.config is not None else default_config_path()
     try:
@@ -480,8 +380,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix=f"rlg-launch-{args.profile}-"))
     print(f"rlg launch: node logs in {log_dir}", file=sys.stderr)
-    if args.profile == "hardware":  # the managed bring-up (rlg_nodes.commands.bring_up)
-        from rlg_nodes.commands.bring_up import run_hardware
+    if args.profile == "hardware":  # the managed bring-up (rlg_nodes.bringup.lifecycle)
+        from rlg_nodes.bringup.lifecycle import run_hardware
 
         return run_hardware(Path(params_file), log_dir, record=args.record,
                             duration_s=args.duration, visualizer=not args.no_visualizer)
@@ -508,9 +408,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        from rlg_nodes.commands.sim import _print_summary
+        from rlg_sim.loop.metrics import print_summary
 
-        _print_summary(summary)
+        print_summary(summary)
         print(f"node exit codes: {codes}")
         for f in summary.get("files", []):
             print(f"wrote {f}")
@@ -523,8 +423,8 @@ def _write_outputs(bag: Path, out: Path, params: Any, summary: dict) -> list[Pat
     draws the run's own terrain from it) and summary.json."""
     from rlg_nodes.bags import read_landing, to_trace
     from rlg_nodes.bags.runs import RUN_PARAMS
-    from rlg_sim.figures import write_figures
-    from rlg_sim.params import save_params
+    from rlg_sim.params.params import save_params
+    from rlg_sim.views.figures import write_figures
 
     trace = to_trace(read_landing(bag, leg=params.leg), "node graph", align=False)
     files = [*write_figures([trace], out), save_params(params, out / RUN_PARAMS)]

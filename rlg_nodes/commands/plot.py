@@ -50,8 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, given_labels, load_traces
-    from rlg_sim.config import ConfigError
-    from rlg_sim.figures import TIME_FROM_TOUCHDOWN, TIME_LABEL, write_figures
+    from rlg_sim.params.config import ConfigError
+    from rlg_sim.views.figures import TIME_FROM_TOUCHDOWN, TIME_LABEL, write_figures
 
     try:
         labels = given_labels(args.label, args.labels, len(args.inputs))

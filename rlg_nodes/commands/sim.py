@@ -8,8 +8,8 @@ import math
 import sys
 from pathlib import Path
 
-from rlg_sim.config import LEVEL_LAWS, TERRAIN_KINDS, ConfigError
-from rlg_sim.param_table import SERVO_MODELS
+from rlg_sim.params.config import LEVEL_LAWS, TERRAIN_KINDS, ConfigError
+from rlg_sim.params.param_table import SERVO_MODELS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -103,37 +103,10 @@ def _overrides(args: argparse.Namespace) -> dict:
     return out
 
 
-def _print_summary(s: dict) -> None:
-    def fmt(x, unit="", nd=3):
-        return "n/a" if x is None else f"{x:.{nd}f}{unit}"
-
-    lines = [
-        f"touchdown          {fmt(s['touchdown_s'], ' s')} ({s['first_contact']} leg first), "
-        f"level controller on at {fmt(s['lc_trigger_s'], ' s')}",
-        f"levelled (<= 1 deg) {fmt(s['level_settle_s'], ' s')} after touchdown; "
-        f"final roll {fmt(s['final_roll_deg'], ' deg', 2)}, "
-        f"max |roll| {fmt(s['max_abs_roll_deg'], ' deg', 2)}, "
-        f"{'TIPPED OVER' if s['tipped_over'] else 'no tip-over'}; outcome {s['outcome']} "
-        f"({s['level_law']} level law)",
-        f"leg height change  left {fmt(s['leg_height_change_m']['left'], ' m', 4)}, "
-        f"right {fmt(s['leg_height_change_m']['right'], ' m', 4)}",
-        f"foot slip          left {fmt(s['slip_m']['left'], ' m', 4)}, "
-        f"right {fmt(s['slip_m']['right'], ' m', 4)}",
-        f"peak joint torque  {fmt(s['peak_joint_torque_nm'], ' N m')} "
-        f"(limit {s['torque_limit_nm']:.2f} N m)",
-        *([f"roll estimate      rms error {fmt(s['roll_estimate_rms_error_deg'], ' deg')}, "
-           f"max {fmt(s['roll_estimate_max_error_deg'], ' deg')} (emulated MPU-6050 + Kalman)"]
-          if "roll_estimate_rms_error_deg" in s else
-          ["roll source        true base roll (--true-roll)"]),
-        f"simulated {fmt(s['sim_duration_s'], ' s', 2)} in {s['wall_s']:.3f} s wall "
-        f"({s['physics_steps']} physics steps of {1000 * s['physics_dt_s']:.3f} ms)",
-    ]
-    print("\n".join(lines))
-
-
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.node_params import load_model_params
-    from rlg_sim.landing import run_landing
+    from rlg_nodes.ros.node_params import load_model_params
+    from rlg_sim.loop.landing import run_landing
+    from rlg_sim.loop.metrics import print_summary
 
     if args.animate and args.out is None:
         print("rlg sim: --animate writes landing.gif into the --out directory: give --out DIR",
@@ -150,15 +123,15 @@ def run(args: argparse.Namespace) -> int:
     record = args.out is not None
     sensor = None
     if not args.true_roll:
-        from rlg_nodes.sim_imu import ImuRollSensor, imu_options_from_config
+        from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 
         options = imu_options_from_config(args.config)
         sensor = ImuRollSensor(seed=args.imu_seed, **options)
     run_ = run_landing(params, record=record, roll_sensor=sensor)
     summary = run_.summary()
     if record:
-        from rlg_sim.figures import trace_from_series, write_csv, write_figures
-        from rlg_sim.params import save_params
+        from rlg_sim.params.params import save_params
+        from rlg_sim.views.figures import trace_from_series, write_csv, write_figures
 
         out = args.out
         files = [write_csv(run_.series, out / "landing.csv")]
@@ -171,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         files.append(save_params(params, out / "params.yaml"))
         if args.animate:
             from rlg_nodes.commands.animate import progress_printer
-            from rlg_sim.animation import animate
+            from rlg_sim.views.animation import animate
 
             # On the run's own clock (no alignment), so the animation's times are the CSV's.
             animate([(trace, params)], out / "landing.gif", align=False,
@@ -181,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        _print_summary(summary)
+        print_summary(summary)
         for f in summary.get("files", []):
             print(f"wrote {f}")
     return 0

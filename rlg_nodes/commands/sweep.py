@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from rlg_sim.config import LEVEL_LAWS, TERRAIN_KINDS, ConfigError
+from rlg_sim.params.config import LEVEL_LAWS, TERRAIN_KINDS, ConfigError
 
 
 def parse_axis(text: str, name: str) -> list[float]:
@@ -137,8 +137,8 @@ def _print_report(doc: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rlg_nodes.node_params import load_model_params
-    from rlg_sim.sweep import SweepSpec, envelope_report, expand_grid, run_sweep
+    from rlg_nodes.ros.node_params import load_model_params
+    from rlg_sim.studies.sweep import SweepSpec, envelope_report, expand_grid, run_sweep
 
     try:
         params = load_model_params(args.config)
@@ -186,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
                     for c, s in zip(result.conditions, result.summaries, strict=True)],
     }
     if args.out is not None:
-        from rlg_sim.sweep_figures import write_heatmaps, write_tables
+        from rlg_sim.studies.sweep_figures import write_heatmaps, write_tables
 
         files = write_heatmaps(result, args.out)
         doc["files"] = [str(f) for f in files] + [str(args.out / n)

@@ -1,10 +1,12 @@
-"""`rlg urdf`: the gear's URDF, built from the parameter file, on stdout (rlg_sim.urdf)."""
+"""`rlg urdf`: the gear's URDF, built from the parameter file, on stdout (rlg_sim.views.urdf)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
+
+from rlg_nodes.ros.robot_description import urdf_for_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,29 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def urdf_for_file(path: Path | str | None = None) -> str:
-    """The gear's URDF for the parameter file at `path` (None: the package's prototype file):
-    its model, with servo_bridge's own joint limits. Raises ConfigError or ValueError naming
-    the file and the key."""
-    from rlg_nodes.node_params import section_values
-    from rlg_sim import load_params
-    from rlg_sim.config import default_config_path
-    from rlg_sim.plant import JOINT_NAMES
-    from rlg_sim.urdf import gear_urdf
-
-    path = Path(path) if path is not None else default_config_path()
-    params = load_params(path)
-    # servo_bridge's own limits, validated as that node validates them (its defaults for
-    # keys the file leaves out), so the URDF's ranges are where the bridge clamps.
-    bridge = section_values(path, "servo_bridge")
-    limits = dict(zip(JOINT_NAMES, zip(bridge["lower_limits_rad"],
-                                       bridge["upper_limits_rad"], strict=True),
-                      strict=True))
-    return gear_urdf(params, limits, source=Path(path).name)
-
-
 def run(args: argparse.Namespace) -> int:
-    from rlg_sim.config import ConfigError
+    from rlg_sim.params.config import ConfigError
 
     try:
         text = urdf_for_file(args.config)

@@ -20,7 +20,7 @@ from typing import Any
 
 # The servo's physical facts and register encodings are the model's (one definition): the
 # position grid, the speed and load units, the direction bit, the motor figures.
-from rlg_sim.ax18a import (  # noqa: F401 - re-exported: the table's units
+from rlg_sim.model.ax18a import (  # noqa: F401 - re-exported: the table's units
     DIRECTION_BIT,
     LOAD_MAGNITUDE_MAX,
     NO_LOAD_SPEED_RAD_S,
@@ -35,7 +35,7 @@ from rlg_sim.ax18a import (  # noqa: F401 - re-exported: the table's units
     signed_register,
     torque_from_registers,
 )
-from rlg_sim.ax18a import reportable_effort_bound_nm as _effort_bound
+from rlg_sim.model.ax18a import reportable_effort_bound_nm as _effort_bound
 
 #: Model number an AX-18A reports at address 0.
 AX18_MODEL_NUMBER = 18
@@ -332,7 +332,7 @@ BY_NAME: dict[str, Entry] = {e.name: e for e in CONTROL_TABLE}
 TABLE_SIZE = max(e.address + e.size for e in CONTROL_TABLE)
 
 #: The registers of the servos' position control that the parameter file sets (its servo.*
-#: keys, which the simulation's AX-18A model runs: rlg_sim.ax18a): RAM 26-29 and 48, EEPROM
+#: keys, which the simulation's AX-18A model runs: rlg_sim.model.ax18a): RAM 26-29 and 48, EEPROM
 #: 14 and 18.
 COMPLIANCE_REGISTERS = ("cw_compliance_margin", "ccw_compliance_margin", "cw_compliance_slope",
                         "ccw_compliance_slope", "punch", "max_torque", "alarm_shutdown")
@@ -369,7 +369,7 @@ class Feedback:
     position_rad, velocity_rad_s; torque_nm: the load register read as a torque (duty times
     the stall torque, what the register's name suggests); effort_nm: the motor torque the
     load and speed registers stand for (the duty at the present supply voltage through the
-    torque-speed line, less the back-EMF of the present speed; rlg_sim.ax18a), which is what
+    torque-speed line, less the back-EMF of the present speed; rlg_sim.model.ax18a), which is what
     servo_bridge publishes; voltage_v, temperature_c; the raw register values are kept for
     diagnostics.
     """

@@ -12,7 +12,7 @@ from enum import IntEnum
 
 # The g of the datasheet's LSB/g figures (standard gravity, m/s^2), defined once for the
 # package; imported here because every count <-> m/s^2 conversion goes through this map.
-from rlg_sim.units import STANDARD_GRAVITY_M_S2
+from rlg_sim.model.units import STANDARD_GRAVITY_M_S2
 
 
 @dataclass(frozen=True)

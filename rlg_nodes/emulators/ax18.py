@@ -6,7 +6,7 @@ ranges from :mod:`rlg_nodes.drivers.ax18_table`), a first-order position servo w
 torque limits, and a load register that reflects an external torque set by the caller.
 
 Motion
-- ``ax18a``: the AX-18A model of the simulation (rlg_sim.ax18a: the compliance law on the
+- ``ax18a``: the AX-18A model of the simulation (rlg_sim.model.ax18a: the compliance law on the
   registers the bus wrote, PWM duty, the motor's torque-speed line, friction) drives an output
   of ``load_inertia_kg_m2`` against the external torque set by the caller; the load register
   reports the duty, and a duty at its limit for ``overload_delay_s`` is an overload.
@@ -60,7 +60,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 from rlg_nodes.drivers import ax18_table as t
-from rlg_sim.ax18a import joint_drive, load_register, settings_from_registers, with_registers
+from rlg_sim.model.ax18a import joint_drive, load_register, settings_from_registers, with_registers
 
 #: How the emulated servos move on their own (ServoModel.law).
 MOTION_LAWS = ("first_order", "ax18a")
@@ -240,7 +240,7 @@ class ServoCommand:
     goal_rad; speed_limit_rad_s (inf = no limit); torque_enabled; torque_limit_nm (0 after an
     alarm shutdown); registers: the position-control registers as the bus set them
     (dynamixel_bus.COMPLIANCE_REGISTERS and torque_limit, raw), for a plant that runs the
-    AX-18A's own law (rlg_sim.ax18a).
+    AX-18A's own law (rlg_sim.model.ax18a).
     """
 
     goal_rad: float
@@ -258,7 +258,7 @@ class ServoModel:
     overload_delay_s: float = 0.2  # saturated this long -> overload error
     stall_torque_nm: float = t.STALL_TORQUE_NM
     no_load_speed_rad_s: float = t.NO_LOAD_SPEED_RAD_S
-    law: str = "first_order"  # or "ax18a": rlg_sim.ax18a's model (module docstring)
+    law: str = "first_order"  # or "ax18a": rlg_sim.model.ax18a's model (module docstring)
     # ax18a: what the output drives, kg m^2 (CHOICE: about a leg of the gear about its hip)
     load_inertia_kg_m2: float = 0.005
     friction_nm: float = 0.03  # ax18a: gear friction at the output (config servo.friction_nm)

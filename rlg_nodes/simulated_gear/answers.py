@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import enum
 
-from rlg_nodes.latency import LatencyHistogram
+from rlg_nodes.ros.latency import LatencyHistogram
 
 Stamp = tuple[int, int]
 

@@ -1,6 +1,6 @@
 """The simulated landing gear as the hardware nodes' topics see it: ROS-free.
 
-:class:`SimulatedGear` is the gear's half of the one closed loop (rlg_sim.stepper: joint
+:class:`SimulatedGear` is the gear's half of the one closed loop (rlg_sim.loop.stepper: joint
 servos, thrust, the plant's substeps, the metrics) behind what the prototype's drivers offer:
 the servos take joint commands under servo_bridge's safety rules (the Supervisor: refusal,
 clamping to the joint limits, hold position when commands stop), or come from a pty servo
@@ -20,13 +20,14 @@ import numpy as np
 from rlg_nodes.drivers import ax18_table as ax
 from rlg_nodes.drivers.mpu6050 import ImuSample
 from rlg_nodes.drivers.servo_supervisor import CommandOutcome, SafetyConfig, Supervisor
-from rlg_nodes.input_checks import StampGate
-from rlg_nodes.sim_imu import SimulatedImu
+from rlg_nodes.ros.input_checks import StampGate
+from rlg_nodes.simulated_gear.imu import SimulatedImu
 from rlg_nodes.simulated_gear.servo_link import PtyServoLink
-from rlg_sim.ax18a import with_registers
-from rlg_sim.params import Params
-from rlg_sim.plant import JOINT_NAMES, Plant
-from rlg_sim.stepper import LandingStepper
+from rlg_sim.loop.stepper import LandingStepper
+from rlg_sim.model.ax18a import with_registers
+from rlg_sim.model.plant import Plant
+from rlg_sim.model.plant_arrays import JOINT_NAMES
+from rlg_sim.params.params import Params
 
 _NO_ERRORS: list[list[str]] = [[] for _ in JOINT_NAMES]
 
