@@ -8,15 +8,9 @@ import pytest
 from rlg_sim import load_params
 from rlg_sim.loop.landing import run_landing
 from rlg_sim.model.ax18a import (
-    DIRECTION_BIT,
-    NO_LOAD_SPEED_RAD_S,
-    RAD_PER_TICK,
-    RAD_S_PER_SPEED_UNIT,
-    STALL_TORQUE_NM,
     AxServos,
     ax_goal,
     compliance_duty,
-    effective_slope,
     joint_drive,
     load_register,
     motor_torque,
@@ -26,6 +20,14 @@ from rlg_sim.model.ax18a import (
     speed_register,
     torque_from_registers,
     with_registers,
+)
+from rlg_sim.model.ax18a_registers import (
+    DIRECTION_BIT,
+    NO_LOAD_SPEED_RAD_S,
+    RAD_PER_TICK,
+    RAD_S_PER_SPEED_UNIT,
+    STALL_TORQUE_NM,
+    effective_slope,
 )
 from rlg_sim.model.conditions import Conditions
 

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from typing import Any
 
 # The servo's physical facts and register encodings are the model's (one definition): the
-# position grid, the speed and load units, the direction bit, the motor figures.
-from rlg_sim.model.ax18a import (  # noqa: F401 - re-exported: the table's units
+# position grid, the speed and load units, the direction bit, the motor figures. Its plain
+# Python part, without the compiler, so that parameter checks and `rlg --help` stay quick.
+from rlg_sim.model.ax18a_registers import (  # noqa: F401 - re-exported: the table's units
     DIRECTION_BIT,
     LOAD_MAGNITUDE_MAX,
     NO_LOAD_SPEED_RAD_S,
@@ -35,7 +36,7 @@ from rlg_sim.model.ax18a import (  # noqa: F401 - re-exported: the table's units
     signed_register,
     torque_from_registers,
 )
-from rlg_sim.model.ax18a import reportable_effort_bound_nm as _effort_bound
+from rlg_sim.model.ax18a_registers import reportable_effort_bound_nm as _effort_bound
 
 #: Model number an AX-18A reports at address 0.
 AX18_MODEL_NUMBER = 18

@@ -24,8 +24,10 @@ its output off until the torque limit is written again.
 
 Everything is in the servo frame (ticks 0..1023 over 300 degrees, 512 = 0 rad, CCW positive);
 `joint = direction (servo - offset)` maps it to a joint. Scalar kernels (numba, callable from
-Python): the plant runs them inside its physics step, the Protocol 1.0 emulator and the
-servo bridge on one servo at a time, so that registers and physics agree.
+Python): the plant runs them inside its physics step, the Protocol 1.0 emulator on one servo
+at a time, so that registers and physics agree. The register encodings and the motor's
+figures are rlg_sim.model.ax18a_registers' plain code, which the servo bridge's control table
+runs without numba and this module compiles.
 """
 
 from __future__ import annotations
@@ -37,38 +39,21 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from rlg_sim.model import ax18a_registers as _registers
+from rlg_sim.model.ax18a_registers import (
+    LOAD_MAGNITUDE_MAX,
+    NO_LOAD_SPEED_RAD_S,
+    OVERLOAD_BIT,
+    RAD_S_PER_SPEED_UNIT,
+    RATED_VOLTAGE_V,
+    STALL_TORQUE_NM,
+    effective_slope,
+)
 from rlg_sim.params.param_table import SERVO_MODELS  # noqa: F401 - the servo models, named with the keys
 
-#: Position register: 1023 ticks over 300 degrees, tick 512 is the servo's 0 rad.
-TICKS_MAX = 1023
-TICK_CENTRE = 512
-RAD_PER_TICK = math.radians(300.0) / TICKS_MAX
-#: Present and moving speed unit: 0.111 rpm; 10 bits of magnitude.
-RAD_S_PER_SPEED_UNIT = 0.111 * 2.0 * math.pi / 60.0
-#: Present load and the torque registers: 1023 = 100 % duty (full scale).
-LOAD_MAGNITUDE_MAX = 1023
-#: Bit 10 of present speed / present load: set = clockwise (negative in the servo frame).
-DIRECTION_BIT = 1 << 10
-#: Motor figures at the rated 12 V: stall torque [N m] (18 kgf cm, the paper's Table 1; the
-#: datasheet's "1.8 N m" is the same figure rounded) and no-load speed (97 rpm).
-RATED_VOLTAGE_V = 12.0
-STALL_TORQUE_NM = 1.76
-NO_LOAD_SPEED_RAD_S = 97.0 * 2.0 * math.pi / 60.0
-#: The speed register's largest magnitude [rad/s] (1023 units of 0.111 rpm).
-SPEED_REGISTER_MAX_RAD_S = 1023 * RAD_S_PER_SPEED_UNIT
-#: The overload bit of the status error byte and of the alarm_shutdown register (bit 5).
-OVERLOAD_BIT = 1 << 5
 #: Friction below this speed [rad/s] is a smooth ramp (tanh) rather than a jump at zero, so
 #: that an explicit step does not chatter across zero speed.
 _FRICTION_SPEED_RAD_S = 0.02
-
-
-def effective_slope(register: int) -> int:
-    """The compliance slope [ticks] a slope register value acts as: its highest power of
-    two, 2 for 0-3 (the manuals' 7 steps 2, 4, 8, 16, 32, 64, 128; 254 acts as 128)."""
-    if not 0 <= register <= 254:
-        raise ValueError(f"compliance slope {register!r}: expected 0..254")
-    return max(2, 1 << (int(register).bit_length() - 1)) if register >= 2 else 2
 
 
 class AxSettings(NamedTuple):
@@ -154,26 +139,11 @@ def with_registers(ax: AxSettings, registers: dict[str, int],
 
 
 # -- registers --------------------------------------------------------------------------------
-@njit(cache=True)
-def position_ticks(servo_rad: float) -> int:  # pragma: no cover - compiled
-    """The present position register of a servo angle [rad] (rounded, 0..1023)."""
-    ticks = round(servo_rad / RAD_PER_TICK + TICK_CENTRE)
-    return int(min(TICKS_MAX, max(0, ticks)))
-
-
-@njit(cache=True)
-def signed_register(units: float) -> int:  # pragma: no cover - compiled
-    """A signed magnitude as the speed and load registers hold it: 10 bits of |units|
-    (rounded, at most 1023) and DIRECTION_BIT when negative."""
-    magnitude = int(min(1023.0, round(abs(units))))
-    return magnitude | DIRECTION_BIT if units < 0 and magnitude else magnitude
-
-
-@njit(cache=True)
-def register_value(raw: int) -> int:  # pragma: no cover - compiled
-    """The signed units of a speed or load register (bit 10 set: negative)."""
-    magnitude = raw & 0x3FF
-    return -magnitude if raw & DIRECTION_BIT else magnitude
+# The encodings' one definition is ax18a_registers' plain code (the driver runs it without
+# numba); compiled here for the physics step.
+position_ticks = njit(cache=True)(_registers.position_ticks)
+signed_register = njit(cache=True)(_registers.signed_register)
+register_value = njit(cache=True)(_registers.register_value)
 
 
 @njit(cache=True)
@@ -197,16 +167,6 @@ def torque_from_registers(load_raw: int, speed_raw: int, stall_nm: float,
     duty = register_value(load_raw) / LOAD_MAGNITUDE_MAX
     omega = register_value(speed_raw) * RAD_S_PER_SPEED_UNIT
     return stall_nm * duty - emf_nm_s * omega
-
-
-def reportable_effort_bound_nm(stall_torque_nm: float = STALL_TORQUE_NM,
-                               no_load_speed_rad_s: float = NO_LOAD_SPEED_RAD_S,
-                               max_voltage_v: float = 25.0) -> float:
-    """The largest |torque| [N m] torque_from_registers gives for any register values: full
-    duty at the highest supply the voltage register can show (25.0 V) against the fastest
-    speed the speed register holds."""
-    return (stall_torque_nm * max_voltage_v / RATED_VOLTAGE_V
-            + stall_torque_nm / no_load_speed_rad_s * SPEED_REGISTER_MAX_RAD_S)
 
 
 # -- the law and the motor --------------------------------------------------------------------

@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
-from rlg_sim.model.ax18a import effective_slope
+from rlg_sim.model.ax18a_registers import effective_slope
 from rlg_sim.params.config import LEVEL_LAWS
 from rlg_sim.params.params import Params
 

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rlg_sim.loop.stepper import LandingStepper
-from rlg_sim.model.ax18a import effective_slope
+from rlg_sim.model.ax18a_registers import effective_slope
 from rlg_sim.model.plant import Plant
 from rlg_sim.model.touchdown import detector_signals, expected_decision_delay
 from rlg_sim.params.config import ConfigError
