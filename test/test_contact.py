@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from rlg_sim import load_params
-from rlg_sim.model.contact import ContactState, contact_forces, ground_force_world
+from rlg_sim.model.contact import contact_forces, ground_force_world
+from rlg_sim.model.plant_arrays import ContactState
 from rlg_sim.params.params import GroundParams
 
 GROUND = load_params().ground

@@ -15,38 +15,13 @@ All arrays have shape (B, 2): batch, foot.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from rlg_sim.model.plant_arrays import ContactState
 from rlg_sim.params.params import GroundParams
-
-
-class ContactState(NamedTuple):
-    """Per-foot contact memory, shape (B, 2) each; a named tuple so that compiled code takes
-    it as one argument (its arrays change in place, never the fields)."""
-
-    anchor: NDArray  # m, tangential coordinate of the stick anchor x0
-    anchored: NDArray  # bool, foot in contact at the previous step
-    slip_path: NDArray  # m, total distance the anchor has moved (sliding distance)
-    ever: NDArray  # bool, foot has touched the ground at least once
-    first_anchor: NDArray  # m, tangential coordinate where the foot first landed
-
-    @classmethod
-    def zeros(cls, batch: int) -> ContactState:
-        return cls(
-            anchor=np.zeros((batch, 2)),
-            anchored=np.zeros((batch, 2), dtype=bool),
-            slip_path=np.zeros((batch, 2)),
-            ever=np.zeros((batch, 2), dtype=bool),
-            first_anchor=np.zeros((batch, 2)),
-        )
-
-    def net_slip(self) -> NDArray:
-        """Distance [m] along the ground from the first landing point to the anchor now."""
-        return np.abs(self.anchor - self.first_anchor) * self.ever
 
 
 def contact_forces(

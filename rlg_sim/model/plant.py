@@ -52,11 +52,12 @@ from numpy.typing import NDArray
 
 from rlg_sim.model.ax18a import AxServos, joint_drive, settings_from_registers
 from rlg_sim.model.conditions import Conditions
-from rlg_sim.model.contact import ContactState, contact_point
+from rlg_sim.model.contact import contact_point
 from rlg_sim.model.leg import foot_point, inverse_kinematics
 from rlg_sim.model.multibody import coupled_step, mass_split, model_terms
 from rlg_sim.model.plant_arrays import (
     MIRROR,
+    ContactState,
     GroundModel,
     ModelConstants,
     PlantState,

@@ -1,6 +1,8 @@
 """The named structures the compiled plant works on (numba takes each as one argument): the
-model's constants, the ground, terrain and wind arrays, and the plant's state; with the leg and
-joint order every (B, 2, ...) array follows. Data only: the step is rlg_sim.model.plant's."""
+model's constants, the ground, terrain and wind arrays, the feet's contact memory and the
+plant's state; with the leg and joint order every (B, 2, ...) array follows. Data only (no
+numba, so that the URDF, the figures and the bags read the names quickly): the step is
+rlg_sim.model.plant's, the contact law rlg_sim.model.contact's."""
 
 from __future__ import annotations
 
@@ -8,8 +10,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-
-from rlg_sim.model.contact import ContactState
 
 #: Leg index order used by every (B, 2, ...) array.
 LEGS = ("left", "right")
@@ -95,6 +95,31 @@ class WindArrays(NamedTuple):
     gust_moment: NDArray
     gust_start: NDArray
     gust_duration: NDArray
+
+
+class ContactState(NamedTuple):
+    """Per-foot contact memory, shape (B, 2) each; a named tuple so that compiled code takes
+    it as one argument (its arrays change in place, never the fields)."""
+
+    anchor: NDArray  # m, tangential coordinate of the stick anchor x0
+    anchored: NDArray  # bool, foot in contact at the previous step
+    slip_path: NDArray  # m, total distance the anchor has moved (sliding distance)
+    ever: NDArray  # bool, foot has touched the ground at least once
+    first_anchor: NDArray  # m, tangential coordinate where the foot first landed
+
+    @classmethod
+    def zeros(cls, batch: int) -> ContactState:
+        return cls(
+            anchor=np.zeros((batch, 2)),
+            anchored=np.zeros((batch, 2), dtype=bool),
+            slip_path=np.zeros((batch, 2)),
+            ever=np.zeros((batch, 2), dtype=bool),
+            first_anchor=np.zeros((batch, 2)),
+        )
+
+    def net_slip(self) -> NDArray:
+        """Distance [m] along the ground from the first landing point to the anchor now."""
+        return np.abs(self.anchor - self.first_anchor) * self.ever
 
 
 class PlantState(NamedTuple):
