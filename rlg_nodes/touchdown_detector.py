@@ -97,9 +97,8 @@ class TouchdownDetectorNode(Node):
     def _make_detector(p: dict[str, Any]) -> TouchdownDetector:
         return TouchdownDetector(
             TouchdownParams(p["touchdown.effort_threshold_nm"], p["touchdown.effort_release_nm"],
-                            p["touchdown.debounce_s"]),
-            batch=1, joints=(0, 1) if p["watch_knees"] else (0,),
-            baseline_tau_s=p["baseline_tau_s"])
+                            p["touchdown.debounce_s"], p["baseline_tau_s"], p["watch_knees"]),
+            batch=1)
 
     def _build(self) -> None:
         self.detector = self._make_detector(self.p)

@@ -160,8 +160,9 @@ def named_pose(name: str, params: Params) -> NDArray:
     if name == "straight-down":
         return np.array([math.pi / 2, 0.0] * 2)
     if name == "descent":
-        return np.tile(LevelController.joint_targets(np.zeros(1), params.foot_x,
-                                                      params.foot_y, params.leg)[0][0, 0], 2)
+        return np.tile(LevelController.joint_targets(
+            np.zeros(1), params.foot_x, params.foot_y, params.leg,
+            params.level.reach_margin_m)[0][0, 0], 2)
     try:
         angles = [float(v) for v in name.split(",")]
     except ValueError:
@@ -228,7 +229,8 @@ def calibrate_joints(servo_a: ArrayLike, pose_a: ArrayLike, directions: ArrayLik
     # The level controller's reach: the posture and its extreme height changes.
     extreme = params.level.max_height_change
     q_ref, _ = LevelController.joint_targets(np.array([0.0, extreme, -extreme]), params.foot_x,
-                                             params.foot_y, params.leg)
+                                             params.foot_y, params.leg,
+                                             params.level.reach_margin_m)
     for row, what in zip(q_ref.reshape(3, 4), ("the descent posture",
                                                f"the left leg {extreme * 100:g} cm shorter",
                                                f"the left leg {extreme * 100:g} cm longer"),

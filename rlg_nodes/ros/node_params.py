@@ -21,7 +21,7 @@ from rlg_sim.model.tilt_filter import (
     LANDING_Q_BIAS_RAD2_PER_S3,
     LANDING_R_MEASURE_RAD2,
 )
-from rlg_sim.params.config import default_config_path, read_sections
+from rlg_sim.params.config import MODEL_SECTIONS, default_config_path, read_sections
 from rlg_sim.params.param_table import (
     EXECUTORS,
     MODEL,
@@ -191,11 +191,8 @@ NODES: dict[tuple[str, str], ParamDef] = table([
     ParamDef(_B, "diagnostics_rate_hz", 2.0, "diagnostics publish rate, Hz", 0.1, 50.0,
              dynamic=True),
     _stamp_lead(_B, "a joint_commands message"),
-    # touchdown_detector (its thresholds are the model's touchdown.* keys)
-    ParamDef(_T, "watch_knees", True, "also watch the knee efforts (the paper watches the "
-             "hips)", dynamic=True),
-    ParamDef(_T, "baseline_tau_s", 0.2, "time constant of the in-flight effort baseline, s",
-             1e-3, 60.0, dynamic=True),
+    # touchdown_detector (its thresholds are the model's touchdown.* keys, and
+    # watch_knees and baseline_tau_s the model's keys in this section)
     ParamDef(_T, "max_sample_gap_s", 0.1, "longer gaps between joint_states count as this "
              "long, s", 1e-3, 10.0, dynamic=True),
     ParamDef(_T, "diagnostics_period_s", 1.0, "diagnostics publish period (wall clock), s",
@@ -205,12 +202,11 @@ NODES: dict[tuple[str, str], ParamDef] = table([
              "fastest speed; ax18_table.reportable_effort_bound_nm): an effort beyond it is "
              "no servo's reading and its message is refused, N m", 0.1, 20.0, dynamic=True),
     _stamp_lead(_T, "a joint_states message"),
-    # level_controller (its gains, posture and links are the model's keys)
+    # level_controller (its gains, posture and links are the model's keys, and
+    # reach_margin_m the model's key in this section)
     ParamDef(_L, "rate_hz", 200.0, "command rate, Hz", 1.0, 2000.0, dynamic=True),
     ParamDef(_L, "imu_timeout_s", 0.05, "imu/data older than this stops the commands, s",
              1e-3, 10.0, dynamic=True),
-    ParamDef(_L, "reach_margin_m", 0.005, "foot targets stay this far inside the reach, m",
-             0.0, 0.05, dynamic=True),
     ParamDef(_L, "engage_on_touchdown", True, "switch on when touchdown turns true",
              dynamic=True),
     ParamDef(_L, "state_rate_hz", 200.0, "level_controller/state publish rate at most, Hz",
@@ -284,8 +280,9 @@ def node_params(node: str) -> tuple[ParamDef, ...]:
     if node not in NODE_NAMES:
         raise ValueError(f"node {node!r}: expected one of {', '.join(NODE_NAMES)}")
     if node == "sim_plant":
-        return tuple(SIM_PLANT_NODE.values()) + tuple(MODEL.values())
-    own = tuple(d for d in NODES.values() if d.section == node)
+        return tuple(SIM_PLANT_NODE.values()) + tuple(
+            d for d in MODEL.values() if d.section in MODEL_SECTIONS)
+    own = tuple(d for d in (*NODES.values(), *MODEL.values()) if d.section == node)
     return own + tuple(d for d in MODEL.values() if d.section == "/**" and node in d.readers)
 
 
@@ -305,7 +302,7 @@ def section_values(path: str | Path | None, node: str,
     section and key, and what was expected."""
     where = Path(path) if path is not None else default_config_path()
     given = (read_sections(where) if sections is None else sections).get(node, {})
-    defs = {d.key: d for d in NODES.values() if d.section == node}
+    defs = {d.key: d for d in (*NODES.values(), *MODEL.values()) if d.section == node}
     unknown = sorted(set(given) - set(defs) - {"use_sim_time", EXECUTOR.key})
     if unknown:
         raise ConfigError(f"{where}: {node}: unknown key {unknown[0]!r} (expected one of "

@@ -64,6 +64,8 @@ class SimulatedImu:
         q_bias: float = LANDING_Q_BIAS_RAD2_PER_S3,
         r_measure: float = LANDING_R_MEASURE_RAD2,
         r_rate_hz: float | None = 200.0,
+        trust_full_below: float = 0.1,
+        trust_none_above: float = 0.2,
         gravity_mps2: float = regs.STANDARD_GRAVITY_M_S2,
         calibration_samples: int = 500,
         initial_specific_force_body_mps2: Sequence[float] = (0.0, 0.0, regs.STANDARD_GRAVITY_M_S2),
@@ -95,6 +97,8 @@ class SimulatedImu:
         # uncalibrated, the bias can be as large as the chip's zero-rate tolerance
         bias_std = CALIBRATED_BIAS_STD_RAD_S if self.calibration else math.radians(10.0)
         self.filter = TiltEstimator(q_angle, q_bias, r_measure, gravity_mps2=gravity_mps2,
+                                    trust_full_below=trust_full_below,
+                                    trust_none_above=trust_none_above,
                                     initial_bias_std_rad_s=bias_std, r_rate_hz=r_rate_hz)
         if self.calibration is not None:
             # start from the window's mean specific force: the mean of N samples is sqrt(N)
@@ -188,8 +192,8 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
     imu_node reads it (validated, the table's defaults for keys the file leaves out).
 
     Only the settings that shape the simulated measurement are taken: chip ranges, DLPF,
-    rate, mounting and the filter noises; the rest (bus, address, retries) are hardware. The
-    gyro calibration's rest specific force is the model's gravity (``gravity_m_s2`` of the
+    rate, mounting, the filter noises and its accelerometer trust; the rest (bus, address,
+    retries) are hardware. The gyro calibration's rest specific force is the model's gravity (``gravity_m_s2`` of the
     ``/**`` section, when the file has it): the gear waits on the pad, or hovers, in the
     simulated world, where the accelerometer feels that gravity and not the unit g the chip
     counts in (9.81 against 9.80665 m/s^2). Raises ConfigError naming the key.
@@ -206,6 +210,8 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
         "filter_q_bias_rad2_per_s3": "q_bias",
         "filter_r_measure_rad2": "r_measure",
         "filter_r_rate_hz": "r_rate_hz",
+        "filter_trust_full_below": "trust_full_below",
+        "filter_trust_none_above": "trust_none_above",
     }
     out = {mine: section[key] for key, mine in names.items()}
     out["r_rate_hz"] = out["r_rate_hz"] or None  # 0: per sample

@@ -62,7 +62,8 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
             effort = ax.effort
         # -- control: detector, switch-on at detected touchdown, level law, joint targets
         if _detect(effort, dt, det.baseline, det.signal, det.above_s, det.below_s,
-                   det.contact, det.threshold, det.release, det.debounce_s, det.alpha):
+                   det.contact, det.threshold, det.release, det.debounce_s, det.alpha,
+                   det.watched):
             for i in range(b):
                 if (det.contact[i, 0] or det.contact[i, 1]) and not det.touchdown[i]:
                     a0 = det.signal[i, 0] * det.contact[i, 0]

@@ -151,8 +151,8 @@ class LandingStepper:
                                   hip_effort=effort[:, :, 0])
         if level.active.any():
             p = self.params
-            self.q_ref, self.reach_clamped = level.joint_targets(self.y_inc, p.foot_x,
-                                                                 p.foot_y, p.leg)
+            self.q_ref, self.reach_clamped = level.joint_targets(
+                self.y_inc, p.foot_x, p.foot_y, p.leg, p.level.reach_margin_m)
         return self.q_ref
 
     def advance(self, q_ref: NDArray | None = None) -> None:

@@ -15,9 +15,6 @@ from numpy.typing import NDArray
 from rlg_sim.model.leg import clamp_point, ik_point
 from rlg_sim.params.params import JointPidParams, LegParams, LevelParams, ScenarioParams
 
-#: Foot targets stay this far inside the leg's reach [m] (joint_targets' default margin).
-REACH_MARGIN_M = 0.005
-
 
 class ServoLoop(NamedTuple):
     """JointPid's state and gains: integral torque [N m], reference rate [rad/s] and the
@@ -204,8 +201,8 @@ class LevelController:
         return LevelLoop(self.integral, self.active, self.y_inc, self.error, self.clamped,
                          self.load, self._kp, self._ki, self._rate_gain, self._load_gain,
                          self._load_filter_s, self._uses_load, self.gains.max_height_change,
-                         foot_x, foot_y, leg.L1, leg.L2, leg.reach_min + REACH_MARGIN_M,
-                         leg.reach_max - REACH_MARGIN_M, q_ref, reach_clamped)
+                         foot_x, foot_y, leg.L1, leg.L2, leg.reach_min + self.gains.reach_margin_m,
+                         leg.reach_max - self.gains.reach_margin_m, q_ref, reach_clamped)
 
     @staticmethod
     def foot_targets(y_inc: NDArray, foot_x: float, foot_y: float) -> tuple[NDArray, NDArray]:
@@ -215,10 +212,11 @@ class LevelController:
 
     @staticmethod
     def joint_targets(y_inc: NDArray, foot_x: float, foot_y: float, leg: LegParams,
-                      margin: float = REACH_MARGIN_M) -> tuple[NDArray, NDArray]:
+                      margin: float) -> tuple[NDArray, NDArray]:
         """Joint references [rad], (B, 2, 2), for the foot targets of y_inc [m], (B,).
 
-        Targets outside the leg's reach (less `margin` [m]) are pulled inside first;
+        Targets outside the leg's reach (less `margin` [m]: level_controller.reach_margin_m,
+        LevelParams.reach_margin_m) are pulled inside first;
         the second value marks, per leg (B, 2), where that happened.
         """
         q_ref = np.empty((len(y_inc), 2, 2))

@@ -22,7 +22,8 @@ from rlg_sim.params.params import TouchdownParams
 
 class DetectorLoop(NamedTuple):
     """TouchdownDetector's state (B, 2) per leg and its thresholds [N m], debounce [s] and
-    baseline step alpha; touchdown (B,), first_leg (B,)."""
+    baseline step alpha; touchdown (B,), first_leg (B,); watched: how many joints of each leg
+    (1: the hip, 2: hip and knee) make the signal."""
 
     baseline: NDArray
     signal: NDArray
@@ -35,6 +36,7 @@ class DetectorLoop(NamedTuple):
     release: float
     debounce_s: float
     alpha: float
+    watched: int
 
 
 class TouchdownDetector:
@@ -42,15 +44,20 @@ class TouchdownDetector:
         self,
         params: TouchdownParams,
         batch: int = 1,
-        joints: tuple[int, ...] = (0, 1),
-        baseline_tau_s: float = 0.2,
+        joints: tuple[int, ...] | None = None,
+        baseline_tau_s: float | None = None,
     ) -> None:
-        """joints: which joints of each leg to watch (0 hip, 1 knee)."""
-        if not joints or any(j not in (0, 1) for j in joints):
-            raise ValueError(f"joints {joints!r}: expected a non-empty subset of (0, 1)")
+        """joints: which joints of each leg to watch, (0,) the hips or (0, 1) hips and knees;
+        None: as params.watch_knees says. baseline_tau_s [s]: None, params.baseline_tau_s
+        (the file's touchdown_detector keys, which the node and rlg sim both read)."""
+        if joints is None:
+            joints = (0, 1) if params.watch_knees else (0,)
+        if tuple(joints) not in ((0,), (0, 1)):
+            raise ValueError(f"joints {joints!r}: expected (0,) (the hips) or (0, 1)")
         self.params = params
         self.joints = list(joints)
-        self.baseline_tau_s = baseline_tau_s
+        self.baseline_tau_s = (params.baseline_tau_s if baseline_tau_s is None
+                               else baseline_tau_s)
         self.batch = batch
         self.rearm()
 
@@ -68,26 +75,23 @@ class TouchdownDetector:
     def loop_state(self, effort: NDArray, dt: float) -> DetectorLoop:
         """The state the compiled loop updates in place, for control periods of dt [s];
         effort [N m] (B, 2, 2) starts the baseline where no update has run yet."""
-        if self.joints != [0, 1]:
-            raise ValueError("the compiled loop watches both joints of each leg")
         if self.baseline is None:
             self.baseline = np.asarray(effort, dtype=float).copy()
         p = self.params
         return DetectorLoop(self.baseline, self.signal, self._above_s, self._below_s,
                             self.contact, self.touchdown, self.first_leg, p.threshold,
-                            p.release, p.debounce_s, min(dt / self.baseline_tau_s, 1.0))
+                            p.release, p.debounce_s, min(dt / self.baseline_tau_s, 1.0),
+                            len(self.joints))
 
     def update(self, effort: NDArray, dt: float) -> NDArray:
         """Feed efforts [N m] of shape (B, 2, 2) (batch, leg, joint); returns contact (B, 2)."""
         effort = np.asarray(effort, dtype=float)
-        if self.joints != [0, 1]:
-            effort = np.ascontiguousarray(effort[..., self.joints])
         if self.baseline is None:
             self.baseline = effort.copy()
         p = self.params
         if _detect(effort, dt, self.baseline, self.signal, self._above_s, self._below_s,
                    self.contact, p.threshold, p.release, p.debounce_s,
-                   min(dt / self.baseline_tau_s, 1.0)):
+                   min(dt / self.baseline_tau_s, 1.0), len(self.joints)):
             new = self.contact.any(axis=1) & ~self.touchdown
             # The leg whose signal is larger is reported first when both trip together.
             self.first_leg = np.where(new, np.argmax(self.signal * self.contact, axis=1),
@@ -98,13 +102,14 @@ class TouchdownDetector:
 
 @njit(cache=True)
 def _detect(effort, dt, baseline, signal, above_s, below_s, contact,
-            threshold, release, debounce_s, alpha):  # pragma: no cover - compiled
-    """One detector update in place; returns whether any leg is in contact."""
+            threshold, release, debounce_s, alpha, watched):  # pragma: no cover - compiled
+    """One detector update in place; returns whether any leg is in contact. watched: the
+    first `watched` joints of each leg make the signal (1: the hip, 2: hip and knee)."""
     any_contact = False
     for i in range(effort.shape[0]):
         for leg in range(2):
             sig = 0.0
-            for j in range(effort.shape[2]):
+            for j in range(watched):
                 sig = max(sig, abs(effort[i, leg, j] - baseline[i, leg, j]))
             signal[i, leg] = sig
             above_s[i, leg] = above_s[i, leg] + dt if sig > threshold else 0.0
@@ -121,13 +126,14 @@ def _detect(effort, dt, baseline, signal, above_s, below_s, contact,
 
 
 def first_touchdown(t: NDArray, effort: NDArray, params: TouchdownParams,
-                    joints: tuple[int, ...] = (0, 1),
-                    baseline_tau_s: float = 0.2) -> float | None:
+                    joints: tuple[int, ...] | None = None,
+                    baseline_tau_s: float | None = None) -> float | None:
     """The time [s] at which the detector declares touchdown on recorded efforts: t (n,)
     the samples' times, effort [N m] (n, 4) in JOINT_NAMES order (or (n, 2, 2)), each
     sample fed with the time since the previous one, as the detector node feeds
     joint_states. None if it never does. A recording's own `touchdown` message is timed by
-    when it arrived; this is the sample the decision was made on, whatever the delay."""
+    when it arrived; this is the sample the decision was made on, whatever the delay.
+    joints, baseline_tau_s: as TouchdownDetector's (None: params')."""
     t = np.asarray(t, dtype=float)
     if len(t) < 2:
         return None
@@ -137,7 +143,8 @@ def first_touchdown(t: NDArray, effort: NDArray, params: TouchdownParams,
 
 
 def detector_signals(t: NDArray, effort: NDArray, params: TouchdownParams,
-                     joints: tuple[int, ...] = (0, 1), baseline_tau_s: float = 0.2,
+                     joints: tuple[int, ...] | None = None,
+                     baseline_tau_s: float | None = None,
                      rows: int | None = None) -> tuple[NDArray, NDArray]:
     """The detector run over the sampled efforts of a batch: each entry's touchdown [s]
     (B,) as decided (the time of the sample it was declared on; inf: never), and the
@@ -146,7 +153,8 @@ def detector_signals(t: NDArray, effort: NDArray, params: TouchdownParams,
 
     t (n,) the samples' times [s], each sample fed with the time since the previous one;
     effort [N m] (n, B, 4) in JOINT_NAMES order or (n, B, 2, 2); rows: only the first that
-    many samples (the rest of the signal is 0).
+    many samples (the rest of the signal is 0); joints, baseline_tau_s: as
+    TouchdownDetector's (None: params').
     """
     t = np.asarray(t, dtype=float)
     n = len(t)

@@ -135,6 +135,11 @@ def load_flat(path: str | Path) -> dict[tuple[str, str], Any]:
         for sec in MODEL_SECTIONS
         for key, value in sections.get(sec, {}).items()
     }
+    # The model's keys in a node's section (touchdown_detector.baseline_tau_s ...): that
+    # section's other keys are the node's own, checked where the node's are.
+    for sec, key in SPECS:
+        if sec not in MODEL_SECTIONS:
+            flat[(sec, key)] = sections.get(sec, {}).get(key, SPECS[(sec, key)].default)
     for name in [k for k in flat if k in SIM_PLANT_NODE]:  # the node's, not the model's
         try:
             SIM_PLANT_NODE[name].check(flat.pop(name))

@@ -169,6 +169,8 @@ def table(defs: Sequence[ParamDef]) -> dict[tuple[str, str], ParamDef]:
 
 
 _S, _P = "/**", "sim_plant"
+#: The node sections some of whose keys the closed loop reads (the rest are the node's).
+_TDS, _LCS = "touchdown_detector", "level_controller"
 _HALF_PI = math.pi / 2
 _SLOPE = math.pi / 3  # 90 degrees is a wall, not ground: slopes stay inside +-60 degrees
 _LC = ("level_controller",)
@@ -279,6 +281,14 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
             "departure, N m", 100.0, dynamic=True, readers=_TDF),
     _nonneg(_S, "touchdown.debounce_s", 0.005, "time above (below) the level before contact "
             "(release) is declared, s", 1.0, dynamic=True, readers=_TDF),
+    # Keys of a node's own section that the closed loop reads as well (rlg sim, the studies
+    # and the node run the same detector and law): declared here, once, for both.
+    ParamDef(_TDS, "watch_knees", True, "also watch the knee efforts (the paper watches the "
+             "hips)", dynamic=True),
+    ParamDef(_TDS, "baseline_tau_s", 0.2, "time constant of the in-flight effort baseline, s",
+             1e-3, 60.0, dynamic=True),
+    ParamDef(_LCS, "reach_margin_m", 0.005, "foot targets stay this far inside the reach, m",
+             0.0, 0.05, dynamic=True),
     _pos(_P, "ground.stiffness_n_m", 1500.0, "ground spring k, N/m", 1e7),
     _nonneg(_P, "ground.damping_n_s_m", 30.0, "ground damper b, N s/m", 1e5),
     _nonneg(_P, "ground.mu_static", 0.6, "static friction coefficient", 10.0),

@@ -99,6 +99,7 @@ class LevelParams:
     rate_gain: float = 0.0  # m/(rad/s), roll-rate feedback (pi_rate_load only)
     load_gain: float = 0.0  # m/(N m), hip-load balance (pi_rate_load only)
     load_filter_s: float = 0.0  # s, low-pass time constant of the hip efforts
+    reach_margin_m: float = 0.005  # foot targets stay this far inside the reach
 
     @property
     def effective_rate_gain(self) -> float:
@@ -116,6 +117,8 @@ class TouchdownParams:
     threshold: float  # N m
     release: float  # N m
     debounce_s: float
+    baseline_tau_s: float  # s, the in-flight effort baseline's time constant
+    watch_knees: bool  # the knees' efforts too (False: the hips only)
 
 
 @dataclass(frozen=True)
@@ -268,11 +271,14 @@ def from_flat(v: Mapping[tuple[str, str], Any]) -> Params:
             s("level_controller.rate_gain_m_per_rad_s"),
             s("level_controller.load_gain_m_per_nm"),
             s("level_controller.load_filter_s"),
+            v[("level_controller", "reach_margin_m")],
         ),
         touchdown=TouchdownParams(
             s("touchdown.effort_threshold_nm"),
             s("touchdown.effort_release_nm"),
             s("touchdown.debounce_s"),
+            v[("touchdown_detector", "baseline_tau_s")],
+            v[("touchdown_detector", "watch_knees")],
         ),
         ground=GroundParams(
             p("ground.stiffness_n_m"),
