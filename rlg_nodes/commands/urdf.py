@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from rlg_nodes.ros.robot_description import urdf_for_file
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -24,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # start-up time: the URDF's leg kinematics load numba, which only this command needs
+    from rlg_nodes.ros.robot_description import urdf_for_file
     from rlg_sim.params.config import ConfigError
 
     try:
