@@ -31,7 +31,6 @@ metres, efforts N m.
 """
 
 from .comparing import (
-    LEVEL_TOLERANCE_RAD,
     SIGNALS,
     aligned,
     compare,
@@ -59,7 +58,6 @@ from .tf import TF_TOPIC, TF_TYPE, TfBuilder
 from .writing import MAX_CHUNK_BYTES, BagWriter, qos_from_rclpy
 
 __all__ = [
-    "LEVEL_TOLERANCE_RAD",
     "MAX_CHUNK_BYTES",
     "RUN_PARAMS",
     "SIGNALS",

@@ -17,8 +17,6 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from rlg_sim.loop import metrics
-from rlg_sim.loop.metrics import LEVEL_TOLERANCE_RAD
 from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS
 from rlg_sim.views.figures import Trace
 
@@ -112,6 +110,8 @@ def settle_time(t: NDArray, x: NDArray, band: float, target: float | None = None
     the signal is outside the band at the end. target None: the final value. t is
     touchdown-aligned (settle before 0 counts 0). The landing's own rule
     (rlg_sim.loop.metrics.settle_time), so `rlg compare` and `rlg sim` report the same settle."""
+    from rlg_sim.loop import metrics  # start-up time: it loads numba, which `rlg plot` needs not
+
     settle = metrics.settle_time(t, x, band, target=target)
     return settle if math.isfinite(settle) else None
 
@@ -152,6 +152,8 @@ def compare(a: Trace, b: Trace, *, dt: float = 0.001, pre_s: float = 0.2,
     settle_s (roll: until |roll| <= 1 degree to the end; others: until within 5 % of the
     excursion of the final value). "verdicts" says the differences in words.
     """
+    from rlg_sim.loop.metrics import LEVEL_TOLERANCE_RAD  # start-up time, as settle_time
+
     start = max(a.t[0], b.t[0], -pre_s)
     end = min(a.t[-1], b.t[-1])
     if end <= max(start, 0.0) + 10 * dt:
