@@ -1,11 +1,12 @@
 """Start-up (issue 29): the commands a user waits on load neither numba, scipy nor filterpy.
 
 Each command runs in its own process, as a user starts it; the process then prints which of
-those packages it has loaded. `rlg --help`, `rlg doctor --help`, `rlg plot` (its help and a
-real plot of a run directory) and `rlg urdf` need none of them; `rlg sim --true-roll` needs
-numba but no filter: no filterpy, and of scipy only what numba itself loads. The default
-`rlg sim`, with the simulated IMU and its Kalman filter, is the control that shows the check
-can fail. Times are bench/bench_startup.py's, not asserted here.
+those packages it has loaded. `rlg --help` (not even numpy), `rlg doctor --help`, `rlg plot`
+(its help and a real plot of a run directory) and `rlg urdf` need none of them; `rlg urdf`
+still loads numba (the strict xfail below says where). `rlg sim --true-roll` needs numba but
+no filter: no filterpy, and of scipy only what numba itself loads. The default `rlg sim`,
+with the simulated IMU and its Kalman filter, is the control that shows the check can fail.
+Times are bench/bench_startup.py's, not asserted here.
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ sys.exit(code)
 """
 
 
-def _loaded(*argv: str) -> list[str]:
-    """The modules of HEAVY's packages that `rlg ARGV` has loaded when it is done."""
-    code = _PROBE.format(argv=list(argv), mark=MARK, heavy=HEAVY)
+def _loaded(*argv: str, heavy: tuple[str, ...] = HEAVY) -> list[str]:
+    """The modules of `heavy`'s packages that `rlg ARGV` has loaded when it is done."""
+    code = _PROBE.format(argv=list(argv), mark=MARK, heavy=heavy)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
@@ -65,6 +66,11 @@ def numbas_own_scipy() -> set[str]:
                                   ("urdf", "--help")], ids=" ".join)
 def test_help_loads_no_numba_scipy_or_filterpy(argv):
     assert _loaded(*argv) == []
+
+
+def test_the_command_listing_loads_no_numpy():
+    """`rlg --help` builds every command's parser; numpy alone would cost half of its 0.3 s."""
+    assert _loaded("--help", heavy=("numpy",)) == []
 
 
 @pytest.mark.xfail(strict=True, reason="rlg_sim.views.urdf takes the descent posture's knee "

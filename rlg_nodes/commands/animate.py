@@ -19,8 +19,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from rlg_sim.views.animation import DEFAULT_FPS, DEFAULT_SIZE
-
+    # --fps and --size default to the animation's own (run() fills them in): importing it
+    # here, for `rlg --help`'s listing, would load numpy
     p = sub.add_parser(
         "animate", help="animate landings (stick figure, contact forces, roll) as GIF or MP4",
         description="Draw one or more landings as an animation: the gear as a stick figure on "
@@ -41,10 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="playback speed: landing seconds per second (default 1, real time; "
                    "2 = twice as fast)")
-    p.add_argument("--fps", type=float, default=DEFAULT_FPS, metavar="N",
-                   help=f"frames per second of playback (default {DEFAULT_FPS:g})")
-    p.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
-                   help=f"frame size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+    p.add_argument("--fps", type=float, default=None, metavar="N",
+                   help="frames per second of playback (default: the animation's, DEFAULT_FPS "
+                   "in rlg_sim.views.animation)")
+    p.add_argument("--size", type=_size, default=None, metavar="WxH",
+                   help="frame size in pixels (default: the animation's, DEFAULT_SIZE in "
+                   "rlg_sim.views.animation)")
     add_landing_options(p, "play")
     p.add_argument("--config", type=Path, default=None,
                    help="parameter file with the geometry and terrain for inputs that have "
@@ -75,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, given_labels, load_landings
     from rlg_sim.params.config import ConfigError
     from rlg_sim.views.animation import (
+        DEFAULT_FPS,
+        DEFAULT_SIZE,
         AnimationError,
         animate,
         check_playback,
@@ -82,16 +86,18 @@ def run(args: argparse.Namespace) -> int:
         output_format,
     )
 
+    fps = DEFAULT_FPS if args.fps is None else args.fps
+    size = DEFAULT_SIZE if args.size is None else args.size
     try:
         # The cheap checks first: a bad name or speed is refused before any input is read.
         still = output_format(args.out) == ".png"
-        check_playback(args.speed, args.fps)
-        check_size(args.size)
+        check_playback(args.speed, fps)
+        check_size(size)
         labels = given_labels(args.label, args.labels, len(args.inputs))
         landings = load_landings(args.inputs, labels, align=False,
                                  roll_source=args.roll_source, config=args.config)
         n = animate(landings, args.out, align=not args.no_align, speed=args.speed,
-                    fps=args.fps, size=args.size, progress=progress_printer(),
+                    fps=fps, size=size, progress=progress_printer(),
                     still_at=args.at)
     except (BagError, ConfigError, AnimationError) as exc:
         print(f"rlg animate: {exc}", file=sys.stderr)
@@ -99,5 +105,5 @@ def run(args: argparse.Namespace) -> int:
     if still:
         print(f"wrote {args.out} (the frame at {args.at:g} s)")
     else:
-        print(f"wrote {args.out} ({n} frames at {args.fps:g} fps, {args.speed:g}x real time)")
+        print(f"wrote {args.out} ({n} frames at {fps:g} fps, {args.speed:g}x real time)")
     return 0

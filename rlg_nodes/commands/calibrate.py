@@ -18,8 +18,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 #: What each calibration reads, for --help.
 KINDS = {
     "imu": "the gear at rest on level ground: accelerometer offsets, gyro bias, the mounting",
@@ -151,6 +149,8 @@ def _imu_driver(p: dict[str, Any], bus: Any) -> Iterator[Any]:
 
 
 def _imu(args: argparse.Namespace, bus: Any) -> tuple[Any, dict[str, Any]]:
+    import numpy as np  # start-up time: `rlg --help` lists this command without numpy
+
     from rlg_nodes.bringup.calibration import as_floats, calibrate_imu
     from rlg_nodes.drivers.mpu6050 import Mounting, Mpu6050Error
     from rlg_nodes.ros.node_params import node_values
@@ -226,6 +226,8 @@ def _feedback(bus: Any, ids: list[int]) -> list[Any]:
 
 
 def _joints(args: argparse.Namespace, wait: Callable[[str], None]) -> tuple[Any, dict]:
+    import numpy as np  # start-up time: `rlg --help` lists this command without numpy
+
     from rlg_nodes.bringup.calibration import as_floats, calibrate_joints, named_pose
     from rlg_sim.params.params import load_params
 
@@ -252,6 +254,8 @@ def _joints(args: argparse.Namespace, wait: Callable[[str], None]) -> tuple[Any,
 
 
 def _touchdown(args: argparse.Namespace) -> tuple[Any, dict]:
+    import numpy as np  # start-up time: `rlg --help` lists this command without numpy
+
     from rlg_nodes.bringup.calibration import as_floats, calibrate_touchdown
     from rlg_nodes.drivers.dynamixel_bus import BusError
     from rlg_nodes.ros.node_params import node_values

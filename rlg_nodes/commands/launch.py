@@ -24,8 +24,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from rlg_nodes.ros.node_processes import (
     STOPPED_CODES,
     exit_report,
@@ -150,6 +148,8 @@ def summarize(series: dict[str, list], params: Any, duration: float, wall_s: flo
 
     The topics' samples go to rlg_sim.loop.metrics.summarize, the headless run's own formulas.
     """
+    import numpy as np  # start-up time: `rlg --help` lists this command without numpy
+
     from rlg_sim.loop import metrics
 
     def arr(key: str, width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
