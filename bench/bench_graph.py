@@ -30,11 +30,8 @@ import yaml
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rlg_nodes.commands.launch import (  # noqa: E402
-    start_nodes,
-    stop_nodes,
-    wait_until_connected,
-)
+from rlg_nodes.commands.launch import wait_until_connected  # noqa: E402
+from rlg_nodes.ros.node_processes import start_nodes, stop_nodes  # noqa: E402
 
 CONFIG = REPO / "config" / "prototype.yaml"
 TICK = os.sysconf("SC_CLK_TCK")

@@ -30,7 +30,7 @@ What the MJCF leaves out or does differently from rlg's model (rlg_sim/model/pla
   default base.dynamics point_mass leaves out); the base keeps the rest of the 3 kg and the
   base inertia less the legs' share at the posture, so the totals match the file at the
   descent posture; the CoM sits about 2 cm below the hips instead of at them. rlg's
-  base.dynamics multibody has these masses (rlg_sim.model.multibody.mass_split; the two models
+  base.dynamics multibody has these masses (rlg_sim.params.params.mass_split; the two models
   side by side: bench/bench_multibody.py). The foot is a 5 mm sphere on a plane lowered by
   5 mm.
 - Servos: the native <pid> actuator (MuJoCo >= 3.12): P and D on the error (the D input is
@@ -67,7 +67,7 @@ sys.path.insert(0, str(REPO))
 from rlg_sim import load_params  # noqa: E402
 from rlg_sim.loop.landing import run_landing  # noqa: E402
 from rlg_sim.model.leg import inverse_kinematics  # noqa: E402
-from rlg_sim.model.multibody import mass_split  # noqa: E402
+from rlg_sim.params.params import mass_split  # noqa: E402
 
 # Issue 12, item 3.
 TARGET_RATIO = 2.0  # rlg true-roll landing RTF / MuJoCo RTF

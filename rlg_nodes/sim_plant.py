@@ -73,7 +73,15 @@ from rlg_nodes.simulated_gear.imu import imu_options_from_config
 from rlg_nodes.simulated_gear.servo_link import PtyServoLink
 from rlg_nodes.simulated_gear.start_gate import Decision, StartGate
 from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS
-from rlg_sim.params.config import MODEL_SECTIONS, SPECS, ConfigError, validate_model_values
+from rlg_sim.params.config import (
+    MODEL_SECTIONS,
+    SPECS,
+    ConfigError,
+    default_config_path,
+    model_keys_of_nodes,
+    read_sections,
+    validate_model_values,
+)
 from rlg_sim.params.param_table import SIM_PLANT_NODE
 from rlg_sim.params.params import Params, from_flat
 
@@ -97,17 +105,17 @@ class SimPlant(Node):
         self.p = p = declare_parameters(self, PARAMS, on_change=self._on_change)
         config = p["config_file"] or None
         flat = {(sec, key): p[key] for (sec, key) in SPECS if sec in MODEL_SECTIONS}
+        # The IMU and the servos are imu_node's and servo_bridge's, as the file sets them up
+        # (the same reading as rlg sim's and the drivers'), and so are the model's keys in
+        # the other nodes' sections (the detector's baseline, the level law's reach margin).
         try:
-            # The model's keys in the other nodes' sections (the detector's baseline, the
-            # level law's reach margin), as the file sets them for those nodes.
-            for node in sorted({sec for sec, _ in SPECS} - set(MODEL_SECTIONS)):
-                values = section_values(config, node)
-                flat.update({(sec, key): values[key] for (sec, key) in SPECS if sec == node})
+            flat.update(model_keys_of_nodes(read_sections(config or default_config_path())))
+        except (OSError, ConfigError) as exc:
+            raise StartupError(f"config_file {p['config_file']!r}: {exc}") from exc
+        try:
             self.params: Params = from_flat(validate_model_values(flat))
         except ConfigError as exc:
             raise StartupError(str(exc)) from exc
-        # The IMU and the servos are imu_node's and servo_bridge's, as the file sets them up
-        # (the same reading as rlg sim's and the drivers').
         try:
             imu_options = imu_options_from_config(config)
             self.servo_cal = servo_cal = ax.JointMap.from_parameters(

@@ -14,7 +14,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 
-from rlg_nodes.commands.launch import run_sim_graph, start_nodes, stop_nodes, summarize
+from rlg_nodes.commands.launch import run_sim_graph, summarize
+from rlg_nodes.ros.node_processes import start_nodes, stop_nodes
 from rlg_nodes.simulated_gear.imu import ImuRollSensor, imu_options_from_config
 from rlg_nodes.touchdown_detector import LATCHED_QOS
 from rlg_sim import load_params

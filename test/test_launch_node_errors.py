@@ -9,7 +9,7 @@ from pathlib import Path
 
 import yaml
 
-from rlg_nodes.commands.launch import exit_report, first_error_line
+from rlg_nodes.ros.node_processes import exit_report, first_error_line
 
 REPO = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent

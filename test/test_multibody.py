@@ -21,11 +21,10 @@ from rlg_sim.model.multibody import (
     centre_of_mass,
     generalised_terms,
     mass_points,
-    mass_split,
     servo_solve4,
 )
 from rlg_sim.model.plant import Plant
-from rlg_sim.params.params import ConfigError
+from rlg_sim.params.params import ConfigError, mass_split
 
 PARAMS = load_params()
 MB = PARAMS.with_overrides({"base.dynamics": "multibody"})

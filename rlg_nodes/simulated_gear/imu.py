@@ -193,8 +193,9 @@ def imu_options_from_config(path: str | None) -> dict[str, Any]:
 
     Only the settings that shape the simulated measurement are taken: chip ranges, DLPF,
     rate, mounting, the filter noises and its accelerometer trust; the rest (bus, address,
-    retries) are hardware. The gyro calibration's rest specific force is the model's gravity (``gravity_m_s2`` of the
-    ``/**`` section, when the file has it): the gear waits on the pad, or hovers, in the
+    retries) are hardware. The gyro calibration's rest specific force is the model's gravity
+    (``gravity_m_s2`` of the ``/**`` section, when the file has it): the gear waits on the
+    pad, or hovers, in the
     simulated world, where the accelerometer feels that gravity and not the unit g the chip
     counts in (9.81 against 9.80665 m/s^2). Raises ConfigError naming the key.
     """

@@ -30,6 +30,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from rlg_sim.params.params import LegParams
+from rlg_sim.params.posture import leg_angles
 
 
 class UnreachableTargetError(ValueError):
@@ -100,17 +101,9 @@ def ik_kernel(x, y, L1, L2):  # pragma: no cover - compiled
     return theta1, theta2
 
 
-@njit(cache=True)
-def ik_point(x, y, L1, L2):  # pragma: no cover - compiled
-    """(theta1, theta2) [rad] of one foot target (x, y) [m] inside the reach (eq. 9-10 as
-    written out in inverse_kinematics); a target at the hip gives theta1 = atan2(-y, x)."""
-    r2 = x * x + y * y
-    r = math.sqrt(r2)
-    cos_knee = min(max((L1 * L1 + L2 * L2 - r2) / (2 * L1 * L2), -1.0), 1.0)
-    theta2 = math.acos(cos_knee) - math.pi
-    cos_hip = (L1 * L1 + r2 - L2 * L2) / (2 * L1 * r) if r > 0 else 1.0
-    theta1 = math.atan2(-y, x) + math.acos(min(max(cos_hip, -1.0), 1.0))
-    return theta1, theta2
+#: One foot target's (theta1, theta2) [rad], compiled: rlg_sim.params.posture.leg_angles (the
+#: parameter checks run it uncompiled, below the model).
+ik_point = njit(cache=True)(leg_angles)
 
 
 def clamp_to_reach(

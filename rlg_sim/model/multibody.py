@@ -56,56 +56,18 @@ temporary arrays.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from rlg_sim.model.leg import foot_point, inverse_kinematics
+from rlg_sim.model.leg import foot_point
 from rlg_sim.model.plant_arrays import MIRROR, ModelConstants
-from rlg_sim.params.params import Params
 
 #: Relative tolerance of the torque limit test (rounding of a torque exactly at the limit).
 _LIMIT_TOL = 1e-12
 #: Active-set iterations before servo_solve4 falls back to trying every set (see there).
 _MAX_ITER = 12
-
-
-class MassSplit(NamedTuple):
-    """How the file's total mass and inertia divide between base body and legs.
-
-    body_mass [kg], body_inertia [kg m^2]: the base body's (about the base's centre);
-    legs_inertia [kg m^2]: the legs' point masses about the base's centre at the descent
-    posture; body_inertia + legs_inertia is the file's base.inertia_kg_m2."""
-
-    body_mass: float
-    body_inertia: float
-    legs_inertia: float
-
-
-def mass_split(params: Params) -> MassSplit:
-    """The base body's share of base.mass_kg and base.inertia_kg_m2 (module docstring).
-
-    Raises ValueError when the legs take all of either (a file whose legs are heavier than
-    the gear)."""
-    leg, base = params.leg, params.base
-    t1, t2 = (float(a) for a in inverse_kinematics(params.foot_x, params.foot_y, leg))
-    knee = complex(leg.L1 * math.cos(t1), -leg.L1 * math.sin(t1))
-    foot = knee + complex(leg.L2 * math.cos(t1 + t2), -leg.L2 * math.sin(t1 + t2))
-    legs_inertia = 0.0
-    for hip, mirror in ((-base.length / 2, 1.0), (base.length / 2, -1.0)):
-        for mass, p in ((leg.m1, knee), (leg.m2, foot)):
-            legs_inertia += mass * abs(hip + complex(mirror * p.real, p.imag)) ** 2
-    body_mass = base.mass - 2 * (leg.m1 + leg.m2)
-    body_inertia = base.inertia - legs_inertia
-    if body_mass <= 0 or body_inertia <= 0:
-        raise ValueError(
-            f"base.dynamics multibody: the legs' point masses (2 x ({leg.m1:g} + {leg.m2:g}) "
-            f"kg, {legs_inertia:.4g} kg m^2 at the posture) leave the base body "
-            f"{body_mass:.4g} kg and {body_inertia:.4g} kg m^2 of base.mass_kg "
-            f"{base.mass:g} and base.inertia_kg_m2 {base.inertia:g}: expected both > 0")
-    return MassSplit(body_mass, body_inertia, legs_inertia)
 
 
 # -- the kinematics of the masses (for the tests, figures and the CoM) -----------------------

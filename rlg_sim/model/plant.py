@@ -54,7 +54,7 @@ from rlg_sim.model.ax18a import AxServos, joint_drive, settings_from_registers
 from rlg_sim.model.conditions import Conditions
 from rlg_sim.model.contact import contact_point
 from rlg_sim.model.leg import foot_point, inverse_kinematics
-from rlg_sim.model.multibody import coupled_step, mass_split, model_terms
+from rlg_sim.model.multibody import coupled_step, model_terms
 from rlg_sim.model.plant_arrays import (
     MIRROR,
     ContactState,
@@ -65,8 +65,7 @@ from rlg_sim.model.plant_arrays import (
     WindArrays,
 )
 from rlg_sim.model.terrain import Terrain, ground_point, terrain_from_params
-from rlg_sim.params.config import ConfigError
-from rlg_sim.params.params import Params
+from rlg_sim.params.params import Params, mass_split
 
 
 class Plant:
@@ -122,12 +121,7 @@ class Plant:
         multibody = base.dynamics == "multibody"
         body_mass, body_inertia = base.mass, base.inertia
         if multibody:
-            # (checked here, where the model that needs it is built: rlg_sim.params stays
-            # below the model and imports none of it)
-            try:
-                body_mass, body_inertia, _ = mass_split(params)
-            except ValueError as e:
-                raise ConfigError(f"/**: {e}") from None
+            body_mass, body_inertia, _ = mass_split(params)
         self.model = ModelConstants(
             L1, L2, m1, m2, leg.g, base.mass, base.inertia,
             Ma=(m1 + m2) * L1 * L1 + m2 * L2 * L2 + leg.armature, Mc=m2 * L1 * L2,

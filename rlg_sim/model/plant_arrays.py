@@ -29,7 +29,7 @@ class ModelConstants(NamedTuple):
 
     multibody: base.dynamics is multibody (rlg_sim.model.multibody: base and legs coupled);
     body_mass [kg] and body_inertia [kg m^2]: the base body's share of mass and inertia
-    there (rlg_sim.model.multibody.mass_split); the point-mass model's base carries mass and
+    there (rlg_sim.params.params.mass_split); the point-mass model's base carries mass and
     inertia (the totals) and reads neither."""
 
     L1: float

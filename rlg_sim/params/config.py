@@ -127,6 +127,16 @@ def validate_model_values(flat: Mapping[tuple[str, str], Any]) -> dict[tuple[str
     return out
 
 
+def model_keys_of_nodes(sections: Mapping[str, Mapping[str, Any]]
+                        ) -> dict[tuple[str, str], Any]:
+    """The model's keys that live in a node's own section (touchdown_detector.baseline_tau_s,
+    level_controller.reach_margin_m ...), as read_sections gives the file: the file's value
+    or the table's default, {(section, key): value} (checked by validate_model_values). The
+    section's other keys are the node's own, checked where the node's are."""
+    return {(sec, key): sections.get(sec, {}).get(key, d.default)
+            for (sec, key), d in SPECS.items() if sec not in MODEL_SECTIONS}
+
+
 def load_flat(path: str | Path) -> dict[tuple[str, str], Any]:
     """Read and validate the model's parameters from a file: {(section, key): value}."""
     sections = read_sections(path)
@@ -135,11 +145,7 @@ def load_flat(path: str | Path) -> dict[tuple[str, str], Any]:
         for sec in MODEL_SECTIONS
         for key, value in sections.get(sec, {}).items()
     }
-    # The model's keys in a node's section (touchdown_detector.baseline_tau_s ...): that
-    # section's other keys are the node's own, checked where the node's are.
-    for sec, key in SPECS:
-        if sec not in MODEL_SECTIONS:
-            flat[(sec, key)] = sections.get(sec, {}).get(key, SPECS[(sec, key)].default)
+    flat.update(model_keys_of_nodes(sections))
     for name in [k for k in flat if k in SIM_PLANT_NODE]:  # the node's, not the model's
         try:
             SIM_PLANT_NODE[name].check(flat.pop(name))

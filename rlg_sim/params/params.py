@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from rlg_sim.params.config import ConfigError, default_config_path, load_flat, validate_model_values
+from rlg_sim.params.posture import leg_angles
 
 
 @dataclass(frozen=True)
@@ -373,10 +375,46 @@ def save_params(params: Params, path: str | Path) -> Path:
     return path
 
 
+class MassSplit(NamedTuple):
+    """How the file's total mass and inertia divide between base body and legs.
+
+    body_mass [kg], body_inertia [kg m^2]: the base body's (about the base's centre);
+    legs_inertia [kg m^2]: the legs' point masses about the base's centre at the descent
+    posture; body_inertia + legs_inertia is the file's base.inertia_kg_m2."""
+
+    body_mass: float
+    body_inertia: float
+    legs_inertia: float
+
+
+def mass_split(params: Params) -> MassSplit:
+    """The base body's share of base.mass_kg and base.inertia_kg_m2 with base.dynamics
+    multibody (rlg_sim.model.multibody: the legs' point masses at the descent posture).
+
+    Raises ValueError when the legs take all of either (a file whose legs are heavier than
+    the gear)."""
+    leg, base = params.leg, params.base
+    t1, t2 = leg_angles(params.foot_x, params.foot_y, leg.L1, leg.L2)
+    knee = complex(leg.L1 * math.cos(t1), -leg.L1 * math.sin(t1))
+    foot = knee + complex(leg.L2 * math.cos(t1 + t2), -leg.L2 * math.sin(t1 + t2))
+    legs_inertia = 0.0
+    for hip, mirror in ((-base.length / 2, 1.0), (base.length / 2, -1.0)):
+        for mass, p in ((leg.m1, knee), (leg.m2, foot)):
+            legs_inertia += mass * abs(hip + complex(mirror * p.real, p.imag)) ** 2
+    body_mass = base.mass - 2 * (leg.m1 + leg.m2)
+    body_inertia = base.inertia - legs_inertia
+    if body_mass <= 0 or body_inertia <= 0:
+        raise ValueError(
+            f"base.dynamics multibody: the legs' point masses (2 x ({leg.m1:g} + {leg.m2:g}) "
+            f"kg, {legs_inertia:.4g} kg m^2 at the posture) leave the base body "
+            f"{body_mass:.4g} kg and {body_inertia:.4g} kg m^2 of base.mass_kg "
+            f"{base.mass:g} and base.inertia_kg_m2 {base.inertia:g}: expected both > 0")
+    return MassSplit(body_mass, body_inertia, legs_inertia)
+
+
 def _checked(params: Params) -> Params:
-    """Cross-checks between sections: the descent posture must be reachable. (That the
-    multibody model's base body keeps some of the mass and inertia is checked where that
-    model is built, rlg_sim.model.plant.Plant.)"""
+    """Cross-checks between sections: the descent posture must be reachable; the multibody
+    model's base body must keep some of the mass and inertia (mass_split)."""
     reach = abs(complex(params.foot_x, params.foot_y))
     leg = params.leg
     if not leg.reach_min < reach < leg.reach_max:
@@ -385,4 +423,9 @@ def _checked(params: Params) -> Params:
             f"{reach:.4f} m from the hip: expected inside the reach "
             f"({leg.reach_min:.4f}, {leg.reach_max:.4f}) m"
         )
+    if params.base.dynamics == "multibody":
+        try:
+            mass_split(params)
+        except ValueError as e:
+            raise ConfigError(f"/**: {e}") from None
     return params
