@@ -330,17 +330,10 @@ class LandingMetrics:
 
     def estimate(self, t: float, roll_measured: NDArray, roll_true: NDArray) -> None:
         """The roll estimate [rad], (B,), against the true roll at time t [s]."""
-        err = np.abs(roll_measured - roll_true)
         self.estimates += 1
-        self.err_sq_sum += err * err
-        np.maximum(self.err_max, err, out=self.err_max)
-        near = (t >= self.touchdown_t) & (t <= self.touchdown_t + TOUCHDOWN_WINDOW_S)
-        self.err_touchdown[...] = np.where(near, np.maximum(self.err_touchdown, err),
-                                           self.err_touchdown)
-
-    def triggered(self, t: float, newly: NDArray) -> None:
-        """The level controller switched on at time t [s] where `newly` (B,) is true."""
-        self.lc_trigger_t[newly] = t
+        estimate_error(t, np.ascontiguousarray(roll_measured, dtype=float),
+                       roll_true, self.err_sq_sum, self.err_max, self.err_touchdown,
+                       self.touchdown_t, TOUCHDOWN_WINDOW_S)
 
     def update(self, t_end: float, state: Any, dt: float, level_clamped: NDArray,
                reach_clamped: NDArray, active: NDArray,
@@ -355,15 +348,9 @@ class LandingMetrics:
         """
         sat, limit = drive if drive is not None else (state.tau,
                                                       self.params.joint_pid.max_torque)
-        s = self.params.scenario
-        if _track(t_end, state.roll, state.tau, state.contact.ever, state.normal,
-                  self.touchdown_t, self.first_leg, self.last_unlevel_t, self.max_abs_roll,
-                  self.peak_torque, self.tipped, LEVEL_TOLERANCE_RAD, s.tip_over_roll):
-            self.length_at_touchdown[...] = np.where(
-                (self.touchdown_t == t_end)[:, None],
-                leg_vertical_length(state.q, self.params.leg), self.length_at_touchdown)
-        _track_limits(sat, limit, level_clamped, reach_clamped, active, self.torque_sat_s,
-                      self.reach_sat_s, dt)
+        leg = self.params.leg
+        track_period(t_end, dt, state, self.loop_state(), leg.L1, leg.L2, sat, float(limit),
+                     level_clamped, reach_clamped, active)
 
     def loop_state(self) -> MetricsLoop:
         """The running values the compiled loop updates in place."""
@@ -482,3 +469,37 @@ def print_summary(s: dict) -> None:
         f"({s['physics_steps']} physics steps of {1000 * s['physics_dt_s']:.3f} ms)",
     ]
     print("\n".join(lines))
+
+
+@njit(cache=True)
+def estimate_error(t, roll, true_roll, err_sq_sum, err_max, err_touchdown, touchdown_t,
+                   window_s):  # pragma: no cover - compiled
+    """The controller's measured roll [rad] (B,) against the true roll at the start of the
+    period at t [s]: the squared-error sum, the maximum, and the maximum within window_s [s]
+    after touchdown (touchdown_t [s], inf before it), in place."""
+    for i in range(roll.shape[0]):
+        err = abs(roll[i] - true_roll[i])
+        err_sq_sum[i] += err * err
+        err_max[i] = max(err_max[i], err)
+        if touchdown_t[i] <= t <= touchdown_t[i] + window_s:
+            err_touchdown[i] = max(err_touchdown[i], err)
+
+
+@njit(cache=True)
+def track_period(t_end, dt, state, m, L1, L2, sat, limit, level_clamped, reach_clamped,
+                 active):  # pragma: no cover - compiled
+    """The metrics of the state at the end of the period (t_end [s], dt [s] long): state the
+    PlantState, m the MetricsLoop, L1, L2 [m] the links (the leg length at touchdown), sat
+    and limit what the servos saturate on (B, 2, 2) and its limit (the joint torques and the
+    motor limit, or the AX-18A's duties and its duty limit), level_clamped and active (B,),
+    reach_clamped (B, 2): the law's output pinned, its targets pulled into the reach, and
+    whether it is on."""
+    if _track(t_end, state.roll, state.tau, state.contact.ever, state.normal, m.touchdown_t,
+              m.first_leg, m.last_unlevel_t, m.max_abs_roll, m.peak_torque, m.tipped,
+              LEVEL_TOLERANCE_RAD, m.tip_limit):
+        length = vertical_length(state.q, L1, L2)
+        for i in range(state.q.shape[0]):
+            if m.touchdown_t[i] == t_end:
+                m.length_at_touchdown[i] = length[i]
+    _track_limits(sat, limit, level_clamped, reach_clamped, active, m.torque_sat_s,
+                  m.reach_sat_s, dt)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from rlg_sim.loop.control import control_period
 from rlg_sim.loop.metrics import LandingMetrics, leg_vertical_length
 from rlg_sim.model.conditions import Conditions
 from rlg_sim.model.controllers import JointPid, LevelController, ThrustController
@@ -132,28 +133,31 @@ class LandingStepper:
         time since the sample before), and 0 (no new sample) leaves the law and its
         references as they are (a touchdown detected then is answered at the next sample).
         """
-        s, t, level = self.plant.state, self.k * self.dt, self.level
+        p, s, t = self.params, self.plant.state, self.k * self.dt
         if roll is None:
             roll = s.roll
         else:
+            roll = np.ascontiguousarray(roll, dtype=float)
             self.metrics.estimate(t, roll, s.roll)
         self.roll_measured = roll
+        rate = s.roll_rate if roll_rate is None else np.ascontiguousarray(roll_rate, dtype=float)
         effort = self.effort
-        self.detector.update(effort, self.dt)
-        newly = self.detector.touchdown & ~level.active
-        if newly.any():
-            self.metrics.triggered(t, newly)
-            level.engage(self.detector.touchdown)
-        if law_dt is not None and law_dt <= 0.0:
-            return self.q_ref
-        self.y_inc = level.update(roll, self.dt if law_dt is None else law_dt,
-                                  roll_rate=s.roll_rate if roll_rate is None else roll_rate,
-                                  hip_effort=effort[:, :, 0])
-        if level.active.any():
-            p = self.params
-            self.q_ref, self.reach_clamped = level.joint_targets(
-                self.y_inc, p.foot_x, p.foot_y, p.leg, p.level.reach_margin_m)
+        self._own_outputs()
+        control_period(t, self.dt, self.dt if law_dt is None else law_dt, effort, roll, rate,
+                       self.detector.loop_state(effort, self.dt),
+                       self.level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref,
+                                             self.reach_clamped),
+                       self.metrics.lc_trigger_t)
+        self.y_inc = self.level.y_inc
         return self.q_ref
+
+    def _own_outputs(self) -> None:
+        """q_ref and reach_clamped as arrays of this stepper's own, which the control period
+        writes in place (advance() may have been handed another q_ref)."""
+        if not isinstance(self.q_ref, np.ndarray) or self.q_ref.dtype != float:
+            self.q_ref = np.array(self.q_ref, dtype=float)
+        if self.reach_clamped.dtype != bool:
+            self.reach_clamped = np.array(self.reach_clamped, dtype=bool)
 
     def advance(self, q_ref: NDArray | None = None) -> None:
         """The gear's half of the period: servos, thrust, physics substeps, metrics.
@@ -206,10 +210,7 @@ class LandingStepper:
         from rlg_sim.loop.compiled_loop import run_periods
 
         p, plant, s = self.params, self.plant, self.plant.state
-        if not isinstance(self.q_ref, np.ndarray) or self.q_ref.dtype != float:
-            self.q_ref = np.array(self.q_ref, dtype=float)  # written in place from here
-        if self.reach_clamped.dtype != bool:
-            self.reach_clamped = np.array(self.reach_clamped, dtype=bool)
+        self._own_outputs()
         thrust = self.thrust_ctl.loop_state()
         plant.time = run_periods(
             self.k, n, self.dt, p.physics_dt, p.physics_substeps, plant.time, s,

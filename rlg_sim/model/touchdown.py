@@ -85,19 +85,26 @@ class TouchdownDetector:
 
     def update(self, effort: NDArray, dt: float) -> NDArray:
         """Feed efforts [N m] of shape (B, 2, 2) (batch, leg, joint); returns contact (B, 2)."""
-        effort = np.asarray(effort, dtype=float)
-        if self.baseline is None:
-            self.baseline = effort.copy()
-        p = self.params
-        if _detect(effort, dt, self.baseline, self.signal, self._above_s, self._below_s,
-                   self.contact, p.threshold, p.release, p.debounce_s,
-                   min(dt / self.baseline_tau_s, 1.0), len(self.joints)):
-            new = self.contact.any(axis=1) & ~self.touchdown
-            # The leg whose signal is larger is reported first when both trip together.
-            self.first_leg = np.where(new, np.argmax(self.signal * self.contact, axis=1),
-                                      self.first_leg)
-            self.touchdown |= new
+        effort = np.ascontiguousarray(effort, dtype=float)
+        detect_and_latch(effort, dt, self.loop_state(effort, dt))
         return self.contact
+
+
+@njit(cache=True)
+def detect_and_latch(effort, dt, det):  # pragma: no cover - compiled
+    """One detector update on efforts [N m] (B, 2, 2) over dt [s], in place on det
+    (DetectorLoop): each leg's contact, and the touchdown latched at the first contact of
+    either leg, with the leg whose signal is larger reported first when both trip together
+    (the left on a tie). The only implementation: TouchdownDetector.update, the closed
+    loop's control period and the nodes all run it."""
+    if _detect(effort, dt, det.baseline, det.signal, det.above_s, det.below_s, det.contact,
+               det.threshold, det.release, det.debounce_s, det.alpha, det.watched):
+        for i in range(effort.shape[0]):
+            if (det.contact[i, 0] or det.contact[i, 1]) and not det.touchdown[i]:
+                a0 = det.signal[i, 0] * det.contact[i, 0]
+                a1 = det.signal[i, 1] * det.contact[i, 1]
+                det.first_leg[i] = 1 if a1 > a0 else 0
+                det.touchdown[i] = True
 
 
 @njit(cache=True)
