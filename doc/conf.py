@@ -28,7 +28,7 @@ copyright = "rlg contributors"
 extensions = ["myst_parser", "sphinx.ext.autodoc", "rlg_docs"]
 source_suffix = {".md": "markdown"}
 exclude_patterns = ["_build", "_ext", ".gitignore"]
-myst_enable_extensions = ["colon_fence", "dollarmath"]
+myst_enable_extensions = ["colon_fence"]
 myst_heading_anchors = 3
 
 autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
@@ -40,6 +40,9 @@ autodoc_typehints_format = "short"
 # the numpy aliases as the source writes them, not expanded into their unions
 autodoc_type_aliases = {name: name for name in (
     "ArrayLike", "NDArray", "npt.ArrayLike", "npt.NDArray", "np.ndarray")}
+
+# Keys, paths and '' stay as written (no curly quotes, no ellipsis characters).
+smartquotes = False
 
 html_theme = "alabaster"
 html_title = "rlg: robotic helicopter landing gear"

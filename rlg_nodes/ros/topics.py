@@ -71,7 +71,8 @@ TOPICS: tuple[Topic, ...] = (
           ("servo_bridge", "sim_plant", _REC), "best effort, depth 10",
           "the same joint names, positions rad (velocities: optional speed limits, rad/s); "
           "stamped with the IMU sample it answers: refused as stale when older than the "
-          "receiver's command_timeout_s, or when too far ahead of its clock"),
+          "receiver's command_timeout_s, and when ahead of its clock (servo_bridge: by more "
+          "than max_stamp_lead_s; sim_plant: by more than one control period)"),
     Topic("touchdown", "std_msgs/msg/Bool", ("touchdown_detector",),
           ("level_controller", _REC), "reliable, transient local, depth 1 (latched)",
           "true from the first detected contact until touchdown/rearm"),
