@@ -22,12 +22,12 @@ from hypothesis import strategies as st
 
 from rlg_nodes.drivers import ax18_table as t
 from rlg_nodes.emulators import ax18
-from rlg_nodes.emulators.ax18 import (
+from rlg_nodes.emulators.ax18 import ServoBusEmulator
+from rlg_nodes.emulators.dxl_protocol import (
     INST_PING,
     INST_READ,
     INST_SYNC_WRITE,
     PacketParser,
-    ServoBusEmulator,
     instruction_packet,
 )
 

@@ -21,7 +21,8 @@ from rlg_nodes.drivers.dynamixel_bus import (
     DynamixelBus,
     StartupCheckError,
 )
-from rlg_nodes.emulators.ax18 import INST_WRITE, ServoBusEmulator
+from rlg_nodes.emulators.ax18 import ServoBusEmulator
+from rlg_nodes.emulators.dxl_protocol import INST_WRITE
 
 IDS = (1, 2, 3, 4)
 
