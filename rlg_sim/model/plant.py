@@ -304,121 +304,155 @@ def physics_step(h, q_ref, qd_ref, tau_i, thrust, s, mo, gr, tr, wind,
     s: PlantState; mo: ModelConstants; gr: GroundModel; tr: TerrainArrays; wind:
     WindArrays; t: time [s] at the first step's start (the deck and the gust use it); ax:
     rlg_sim.model.ax18a.AxLoop, or None for the PID (see joint_inputs).
-    Entry by entry, foot by foot, in scalars: the same equations as the module docstring's;
-    with model.multibody, base and legs as one system (rlg_sim.model.multibody.coupled_step) on
-    the same contact, servos, wind and integration.
+    Entry by entry, foot by foot, in scalars: the same equations as the module docstring's.
+    Each step takes both feet's contact (foot_contact), then either each leg on its own
+    (leg_step) and the point-mass base (base_step), or, with model.multibody, base and legs
+    as one system (coupled_base_step) on the same contact, servos, wind and integration.
     """
-    c = s.contact
     # n steps in one call: the compiled loop's substeps of a control period. (Inlined
     # there, each call binds the structures' ~46 arrays anew, an atomic reference
     # increment and decrement each: once per period is half the count of once per step.)
     for _ in range(n):
-        L1, L2, m1, m2, g = mo.L1, mo.L2, mo.m1, mo.m2, mo.g
         step_cols = tr.step_x.shape[1]
         for i in range(s.q.shape[0]):
             rot = complex(math.cos(s.roll[i]), -math.sin(s.roll[i]))  # e^{-i roll}
             unrot = rot.conjugate()
             # Apparent gravity in the base frame (the base's acceleration of the last step).
-            gb = (-1j * g - s.acc[i]) * unrot
+            gb = (-1j * mo.g - s.acc[i]) * unrot
             total = 0j
             moment_ccw = 0.0
             # Leg by leg: each foot's force acts on its own leg's joints and, summed, on the
             # base; the base moves after both (no leg sees the other's update).
             for leg in range(2):
-                # Foot, ground contact (eq. 15-24) in ground coordinates, back to the world.
-                mirror = MIRROR[leg]
-                foot, fvel, r, fl, kl, e2 = foot_point(
-                    s.q[i, leg, 0], s.q[i, leg, 1], s.qd[i, leg, 0], s.qd[i, leg, 1], s.pos[i],
-                    s.vel[i], rot, s.roll_rate[i], mo.hip[leg], mirror, L1, L2)
-                col = leg if step_cols > 1 else 0
-                line = tr.z0[i, leg] + tr.step_height[i, col] * (foot.real > tr.step_x[i, col])
-                w, vw, to_world = ground_point(
-                    foot, fvel, t, line, tr.to_ground[i, leg], tr.to_world[i, leg], tr.has_rough,
-                    tr.rough_amp, tr.rough_k, tr.rough_phase, i, tr.has_deck,
-                    tr.deck_roll_amp[i, 0], tr.deck_roll_omega[i, 0], tr.deck_heave_amp[i, 0],
-                    tr.deck_heave_omega[i, 0], tr.deck_depth[i, 0])
-                (fn, ff, _, c.anchor[i, leg], c.anchored[i, leg], c.ever[i, leg],
-                 c.first_anchor[i, leg], c.slip_path[i, leg]) = contact_point(
-                    w.real, w.imag, vw.real, vw.imag, c.anchor[i, leg], c.anchored[i, leg],
-                    c.ever[i, leg], c.first_anchor[i, leg], c.slip_path[i, leg], gr.k[i, 0],
-                    gr.b[i, 0], gr.mu_s[i, 0], gr.mu_d[i, 0], gr.k_t, gr.b_t)
-                force = complex(ff, fn) * to_world
+                force, r, fl, kl, e2 = foot_contact(s, mo, gr, tr, t, i, leg, rot, step_cols)
                 total += force
                 moment_ccw += (r.conjugate() * force).imag  # r_x F_y - r_y F_x
-                s.normal[i, leg] = fn
-                s.friction[i, leg] = ff
-                s.foot[i, leg] = foot
                 if mo.multibody:  # both feet first, then the coupled system at once (below)
                     if leg == 0:
                         f0, fl0, kl0, e20 = force, fl, kl, e2
                     else:
                         f1, fl1, kl1, e21 = force, fl, kl, e2
                     continue
-
-                # The leg: foot force and apparent gravity, rotated then mirrored into its hip
-                # frame. Generalised forces of foot force and gravity: Q_j = sum_i
-                # Re(conj(dp_i/dq_j) F_i), with dp/dtheta1 = -i p (hip to point) and
-                # dp/dtheta2 = -i k2 (knee to foot).
-                fb = force * unrot
-                force_leg = complex(mirror * fb.real, fb.imag)
-                grav_leg = complex(mirror * gb.real, gb.imag)
-                load = force_leg + m2 * grav_leg
-                q1 = -(fl.conjugate() * load + m1 * (fl - kl).conjugate() * grav_leg).imag
-                q2 = -(kl.conjugate() * load).imag
-                w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
-                # cos and sin of the knee angle from the kinematics' e^{-i q2} (the same numbers)
-                c2 = e2.real
-                hcor = mo.Mc * -e2.imag
-                # Joint servos, implicit in q and qd: tau = u - D qdd, saturated at tmax
-                # (joint_inputs); servo_solve solves the leg exactly (see there).
-                u1, u2, D1, D2, tmax = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i,
-                                                    leg)
-                a1, a2, s.tau[i, leg, 0], s.tau[i, leg, 1] = servo_solve(
-                    mo.Ma + 2.0 * mo.Mc * c2, mo.Md + mo.Mc * c2, mo.Me, D1, D2, u1, u2,
-                    q1 + hcor * w2 * (2.0 * w1 + w2), q2 - hcor * w1 * w1, tmax)
-                # Semi-implicit Euler.
-                s.qd[i, leg, 0] = w1 + h * a1
-                s.qd[i, leg, 1] = w2 + h * a2
-                s.q[i, leg, 0] += h * s.qd[i, leg, 0]
-                s.q[i, leg, 1] += h * s.qd[i, leg, 1]
-
+                leg_step(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg, force, unrot, gb, fl, kl,
+                         e2)
             if mo.multibody:
-                u1, u2, D1, D2, tmax = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, 0)
-                u3, u4, D3, D4, _ = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, 1)
-                wf, wm = wind_load(wind, t, i) if wind.on else (0.0, 0.0)
-                k, hip0, hip1 = model_terms(mo)
-                a, (s.tau[i, 0, 0], s.tau[i, 0, 1], s.tau[i, 1, 0], s.tau[i, 1, 1]) = coupled_step(
-                    k, hip0, hip1, rot, s.roll_rate[i],
-                    (s.qd[i, 0, 0], s.qd[i, 0, 1], s.qd[i, 1, 0], s.qd[i, 1, 1]),
-                    f0, fl0, kl0, e20, f1, fl1, kl1, e21, (u1, u2, u3, u4), (D1, D2, D3, D4),
-                    tmax, thrust[i], wf, wm)
-                # Semi-implicit Euler, as below; acc is the base's centre's.
-                a_base = complex(a[0], a[1])
-                s.vel[i] += h * a_base
-                s.pos[i] += h * s.vel[i]
-                s.roll_rate[i] += h * a[2]
-                s.roll[i] += h * s.roll_rate[i]
-                s.acc[i] = a_base
-                for leg in range(2):
-                    for j in range(2):
-                        s.qd[i, leg, j] += h * a[3 + 2 * leg + j]
-                        s.q[i, leg, j] += h * s.qd[i, leg, j]
-                continue
-            # Base, Newton-Euler (eq. 11-13 with the moment r x F of every foot force).
-            a_base = (total + 1j * (thrust[i] - mo.mass * g)) / mo.mass
-            roll_acc = -moment_ccw / mo.inertia
-            if wind.on:
-                # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
-                wf, wm = wind_load(wind, t, i)
-                a_base = a_base + wf / mo.mass
-                roll_acc = roll_acc + wm / mo.inertia
-            s.vel[i] += h * a_base
-            s.pos[i] += h * s.vel[i]
-            s.roll_rate[i] += h * roll_acc
-            s.roll[i] += h * s.roll_rate[i]
-            s.acc[i] = a_base
-
+                coupled_base_step(h, q_ref, qd_ref, tau_i, thrust, s, mo, wind, t, ax, i, rot,
+                                  f0, fl0, kl0, e20, f1, fl1, kl1, e21)
+            else:
+                base_step(h, thrust, s, mo, wind, t, i, total, moment_ccw)
         t += h
+
+
+@njit(cache=True, inline="always")
+def foot_contact(s, mo, gr, tr, t, i, leg, rot, step_cols):  # pragma: no cover - compiled
+    """One foot's ground contact (eq. 15-24) in entry i's step at t [s], rot = e^{-i roll}:
+    the foot from the joints, the ground under it, the spring-damper normal force and the
+    stick-slip friction in ground coordinates (written to s.normal, s.friction, s.foot and
+    the contact state), back to the world. Returns (world force [N] complex, CoM-to-foot r
+    (world), hip-to-foot fl and knee-to-foot kl (hip frame), e^{-i q2}): foot_point's."""
+    c = s.contact
+    foot, fvel, r, fl, kl, e2 = foot_point(
+        s.q[i, leg, 0], s.q[i, leg, 1], s.qd[i, leg, 0], s.qd[i, leg, 1], s.pos[i],
+        s.vel[i], rot, s.roll_rate[i], mo.hip[leg], MIRROR[leg], mo.L1, mo.L2)
+    col = leg if step_cols > 1 else 0
+    line = tr.z0[i, leg] + tr.step_height[i, col] * (foot.real > tr.step_x[i, col])
+    w, vw, to_world = ground_point(
+        foot, fvel, t, line, tr.to_ground[i, leg], tr.to_world[i, leg], tr.has_rough,
+        tr.rough_amp, tr.rough_k, tr.rough_phase, i, tr.has_deck,
+        tr.deck_roll_amp[i, 0], tr.deck_roll_omega[i, 0], tr.deck_heave_amp[i, 0],
+        tr.deck_heave_omega[i, 0], tr.deck_depth[i, 0])
+    (fn, ff, _, c.anchor[i, leg], c.anchored[i, leg], c.ever[i, leg],
+     c.first_anchor[i, leg], c.slip_path[i, leg]) = contact_point(
+        w.real, w.imag, vw.real, vw.imag, c.anchor[i, leg], c.anchored[i, leg],
+        c.ever[i, leg], c.first_anchor[i, leg], c.slip_path[i, leg], gr.k[i, 0],
+        gr.b[i, 0], gr.mu_s[i, 0], gr.mu_d[i, 0], gr.k_t, gr.b_t)
+    force = complex(ff, fn) * to_world
+    s.normal[i, leg] = fn
+    s.friction[i, leg] = ff
+    s.foot[i, leg] = foot
+    return force, r, fl, kl, e2
+
+
+@njit(cache=True, inline="always")
+def leg_step(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg, force, unrot, gb, fl, kl,
+             e2):  # pragma: no cover - compiled
+    """One leg of the point-mass model over h [s]: its joint dynamics in its hip frame under
+    the foot force [N] (world, complex) and the apparent gravity gb (base frame), with the
+    servos implicit and saturated (joint_inputs, servo_solve), semi-implicit Euler."""
+    mirror = MIRROR[leg]
+    m1, m2 = mo.m1, mo.m2
+    # The leg: foot force and apparent gravity, rotated then mirrored into its hip
+    # frame. Generalised forces of foot force and gravity: Q_j = sum_i
+    # Re(conj(dp_i/dq_j) F_i), with dp/dtheta1 = -i p (hip to point) and
+    # dp/dtheta2 = -i k2 (knee to foot).
+    fb = force * unrot
+    force_leg = complex(mirror * fb.real, fb.imag)
+    grav_leg = complex(mirror * gb.real, gb.imag)
+    load = force_leg + m2 * grav_leg
+    q1 = -(fl.conjugate() * load + m1 * (fl - kl).conjugate() * grav_leg).imag
+    q2 = -(kl.conjugate() * load).imag
+    w1, w2 = s.qd[i, leg, 0], s.qd[i, leg, 1]
+    # cos and sin of the knee angle from the kinematics' e^{-i q2} (the same numbers)
+    c2 = e2.real
+    hcor = mo.Mc * -e2.imag
+    # Joint servos, implicit in q and qd: tau = u - D qdd, saturated at tmax
+    # (joint_inputs); servo_solve solves the leg exactly (see there).
+    u1, u2, D1, D2, tmax = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, leg)
+    a1, a2, s.tau[i, leg, 0], s.tau[i, leg, 1] = servo_solve(
+        mo.Ma + 2.0 * mo.Mc * c2, mo.Md + mo.Mc * c2, mo.Me, D1, D2, u1, u2,
+        q1 + hcor * w2 * (2.0 * w1 + w2), q2 - hcor * w1 * w1, tmax)
+    # Semi-implicit Euler.
+    s.qd[i, leg, 0] = w1 + h * a1
+    s.qd[i, leg, 1] = w2 + h * a2
+    s.q[i, leg, 0] += h * s.qd[i, leg, 0]
+    s.q[i, leg, 1] += h * s.qd[i, leg, 1]
+
+
+@njit(cache=True, inline="always")
+def base_step(h, thrust, s, mo, wind, t, i, total, moment_ccw):  # pragma: no cover - compiled
+    """The point-mass base over h [s], Newton-Euler (eq. 11-13 with the moment r x F of
+    every foot force): total [N] the feet's force (world, complex), moment_ccw [N m] their
+    moment about the CoM, the thrust (B,) [N] up, the wind; semi-implicit Euler."""
+    a_base = (total + 1j * (thrust[i] - mo.mass * mo.g)) / mo.mass
+    roll_acc = -moment_ccw / mo.inertia
+    if wind.on:
+        # Steady part plus a (1 - cos) gust; lateral force at the CoM, moment clockwise.
+        wf, wm = wind_load(wind, t, i)
+        a_base = a_base + wf / mo.mass
+        roll_acc = roll_acc + wm / mo.inertia
+    s.vel[i] += h * a_base
+    s.pos[i] += h * s.vel[i]
+    s.roll_rate[i] += h * roll_acc
+    s.roll[i] += h * s.roll_rate[i]
+    s.acc[i] = a_base
+
+
+@njit(cache=True, inline="always")
+def coupled_base_step(h, q_ref, qd_ref, tau_i, thrust, s, mo, wind, t, ax, i, rot, f0, fl0,
+                      kl0, e20, f1, fl1, kl1, e21):  # pragma: no cover - compiled
+    """Base and legs as one Lagrange system over h [s] (base.dynamics multibody,
+    rlg_sim.model.multibody.coupled_step) under both feet's forces (f0, f1, world) and
+    foot_point's (fl, kl, e2) of each leg, the servos and the wind; semi-implicit Euler."""
+    u1, u2, D1, D2, tmax = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, 0)
+    u3, u4, D3, D4, _ = joint_inputs(h, q_ref, qd_ref, tau_i, s, mo, ax, i, 1)
+    wf, wm = wind_load(wind, t, i) if wind.on else (0.0, 0.0)
+    k, hip0, hip1 = model_terms(mo)
+    a, (s.tau[i, 0, 0], s.tau[i, 0, 1], s.tau[i, 1, 0], s.tau[i, 1, 1]) = coupled_step(
+        k, hip0, hip1, rot, s.roll_rate[i],
+        (s.qd[i, 0, 0], s.qd[i, 0, 1], s.qd[i, 1, 0], s.qd[i, 1, 1]),
+        f0, fl0, kl0, e20, f1, fl1, kl1, e21, (u1, u2, u3, u4), (D1, D2, D3, D4),
+        tmax, thrust[i], wf, wm)
+    # Semi-implicit Euler, as base_step's; acc is the base's centre's.
+    a_base = complex(a[0], a[1])
+    s.vel[i] += h * a_base
+    s.pos[i] += h * s.vel[i]
+    s.roll_rate[i] += h * a[2]
+    s.roll[i] += h * s.roll_rate[i]
+    s.acc[i] = a_base
+    for leg in range(2):
+        for j in range(2):
+            s.qd[i, leg, j] += h * a[3 + 2 * leg + j]
+            s.q[i, leg, j] += h * s.qd[i, leg, j]
 
 
 # -- the joint servos' torque limit: an exact solve of one leg's two joints ------------------
