@@ -2,11 +2,10 @@
 
 Each command runs in its own process, as a user starts it; the process then prints which of
 those packages it has loaded. `rlg --help` (not even numpy), `rlg doctor --help`, `rlg plot`
-(its help and a real plot of a run directory) and `rlg urdf` need none of them; `rlg urdf`
-still loads numba (the strict xfail below says where). `rlg sim --true-roll` needs numba but
-no filter: no filterpy, and of scipy only what numba itself loads. The default `rlg sim`,
-with the simulated IMU and its Kalman filter, is the control that shows the check can fail.
-Times are bench/bench_startup.py's, not asserted here.
+(its help and a real plot of a run directory) and `rlg urdf` need none of them. `rlg sim
+--true-roll` needs numba but no filter: no filterpy, and of scipy only what numba itself
+loads. The default `rlg sim`, with the simulated IMU and its Kalman filter, is the control
+that shows the check can fail. Times are bench/bench_startup.py's, not asserted here.
 """
 
 from __future__ import annotations
@@ -73,8 +72,6 @@ def test_the_command_listing_loads_no_numpy():
     assert _loaded("--help", heavy=("numpy",)) == []
 
 
-@pytest.mark.xfail(strict=True, reason="rlg_sim.views.urdf takes the descent posture's knee "
-                   "from rlg_sim.model.leg, which compiles its kernels with numba at import")
 def test_rlg_urdf_loads_no_numba_scipy_or_filterpy():
     assert _loaded("urdf") == []
 

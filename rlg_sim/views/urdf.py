@@ -49,9 +49,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from rlg_sim.model.leg import inverse_kinematics, knee_position
 from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS, MIRROR
 from rlg_sim.params.params import Params
+from rlg_sim.params.posture import leg_angles
 
 #: The robot's name in the URDF.
 ROBOT_NAME = "rlg"
@@ -85,8 +85,9 @@ def point_masses(params: Params) -> list[tuple[float, float, float]]:
     """The legs' point masses at the descent posture: (mass [kg], y [m], z [m]) in base_link,
     knee then foot, left leg then right."""
     leg = params.leg
-    t1, t2 = inverse_kinematics(params.foot_x, params.foot_y, leg)
-    kx, ky = knee_position(np.array([float(t1), float(t2)]), leg)
+    # The plain-Python IK (no numba to load for `rlg urdf`); the knee is link 1's end (eq. 7).
+    t1, _ = leg_angles(params.foot_x, params.foot_y, leg.L1, leg.L2)
+    kx, ky = leg.L1 * np.cos(t1), -leg.L1 * np.sin(t1)
     out = []
     for i, _name in enumerate(LEGS):
         hip = -params.base.length / 2 if i == 0 else params.base.length / 2
