@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # start-up time: the URDF's leg kinematics load numba, which only this command needs
+    # start-up time: the URDF builder loads numpy, which `rlg --help` does without
     from rlg_nodes.ros.robot_description import urdf_for_file
     from rlg_sim.params.config import ConfigError
 
