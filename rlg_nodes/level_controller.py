@@ -58,7 +58,7 @@ from rlg_nodes.ros.topics import TOUCHDOWN_STATE_LABELS as DETECTOR_LABELS
 from rlg_sim.model.controllers import LevelController
 from rlg_sim.model.plant_arrays import JOINT_NAMES
 from rlg_sim.model.touchdown import TouchdownDetector
-from rlg_sim.params.param_table import MODEL
+from rlg_sim.params.param_table import NODE_MODEL
 from rlg_sim.params.params import LegParams, LevelParams, TouchdownParams
 
 #: The joints whose efforts the pi_rate_load law balances (left, right).
@@ -173,8 +173,8 @@ class LevelControllerNode(Node):
         # own section, so its baseline and joints are the table's defaults for those keys.
         return TouchdownParams(p["touchdown.effort_threshold_nm"],
                                p["touchdown.effort_release_nm"], p["touchdown.debounce_s"],
-                               MODEL[("touchdown_detector", "baseline_tau_s")].default,
-                               MODEL[("touchdown_detector", "watch_knees")].default)
+                               NODE_MODEL[("touchdown_detector", "baseline_tau_s")].default,
+                               NODE_MODEL[("touchdown_detector", "watch_knees")].default)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

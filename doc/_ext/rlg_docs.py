@@ -1,7 +1,7 @@
 """rlg's Sphinx extension: the reference pages generated from the code's own tables.
 
 - ``{rlg-params}`` (option ``:section:``) draws the parameter table of one section of the
-  parameter file from rlg_sim.params.param_table (MODEL, SIM_PLANT_NODE) and
+  parameter file from rlg_sim.params.param_table (MODEL, NODE_MODEL, SIM_PLANT_NODE) and
   rlg_nodes.ros.node_params (NODES, EXECUTOR): key, default, range, dynamic, description.
 - ``{rlg-topics}`` draws the topic contract from rlg_nodes.ros.topics.TOPICS.
 - At builder-inited, one page per module of rlg_sim and rlg_nodes is written to
@@ -76,9 +76,10 @@ def param_defs() -> list[Any]:
     """Every ParamDef of the parameter file, in table order: the model's, sim_plant's own,
     the nodes', the executor."""
     from rlg_nodes.ros.node_params import EXECUTOR, NODES
-    from rlg_sim.params.param_table import MODEL, SIM_PLANT_NODE
+    from rlg_sim.params.param_table import MODEL, NODE_MODEL, SIM_PLANT_NODE
 
-    return [*MODEL.values(), *SIM_PLANT_NODE.values(), *NODES.values(), EXECUTOR]
+    return [*MODEL.values(), *NODE_MODEL.values(), *SIM_PLANT_NODE.values(), *NODES.values(),
+            EXECUTOR]
 
 
 def param_sections() -> list[str]:

@@ -21,10 +21,11 @@ from rlg_sim.model.tilt_filter import (
     LANDING_Q_BIAS_RAD2_PER_S3,
     LANDING_R_MEASURE_RAD2,
 )
-from rlg_sim.params.config import MODEL_SECTIONS, default_config_path, read_sections
+from rlg_sim.params.config import default_config_path, read_sections
 from rlg_sim.params.param_table import (
     EXECUTORS,
     MODEL,
+    NODE_MODEL,
     SIM_PLANT_NODE,
     ConfigError,
     ParamDef,
@@ -280,16 +281,16 @@ def node_params(node: str) -> tuple[ParamDef, ...]:
     if node not in NODE_NAMES:
         raise ValueError(f"node {node!r}: expected one of {', '.join(NODE_NAMES)}")
     if node == "sim_plant":
-        return tuple(SIM_PLANT_NODE.values()) + tuple(
-            d for d in MODEL.values() if d.section in MODEL_SECTIONS)
-    own = tuple(d for d in (*NODES.values(), *MODEL.values()) if d.section == node)
+        return tuple(SIM_PLANT_NODE.values()) + tuple(MODEL.values())
+    own = tuple(d for d in (*NODES.values(), *NODE_MODEL.values()) if d.section == node)
     return own + tuple(d for d in MODEL.values() if d.section == "/**" and node in d.readers)
 
 
 def all_params() -> dict[tuple[str, str], ParamDef]:
     """The whole table, {(section, key): definition}: model, sim_plant's, the nodes', the
     executor (what a parameter file may hold)."""
-    return {**MODEL, **SIM_PLANT_NODE, **NODES, (EXECUTOR.section, EXECUTOR.key): EXECUTOR}
+    return {**MODEL, **NODE_MODEL, **SIM_PLANT_NODE, **NODES,
+            (EXECUTOR.section, EXECUTOR.key): EXECUTOR}
 
 
 def section_values(path: str | Path | None, node: str,
@@ -302,7 +303,7 @@ def section_values(path: str | Path | None, node: str,
     section and key, and what was expected."""
     where = Path(path) if path is not None else default_config_path()
     given = (read_sections(where) if sections is None else sections).get(node, {})
-    defs = {d.key: d for d in (*NODES.values(), *MODEL.values()) if d.section == node}
+    defs = {d.key: d for d in (*NODES.values(), *NODE_MODEL.values()) if d.section == node}
     unknown = sorted(set(given) - set(defs) - {"use_sim_time", EXECUTOR.key})
     if unknown:
         raise ConfigError(f"{where}: {node}: unknown key {unknown[0]!r} (expected one of "

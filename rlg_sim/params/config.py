@@ -20,6 +20,7 @@ from rlg_sim.params.param_table import (
     EXECUTORS,
     LEVEL_LAWS,
     MODEL,
+    NODE_MODEL,
     SIM_PLANT_NODE,
     TERRAIN_KINDS,
     ConfigError,
@@ -53,7 +54,7 @@ NODE_KEYS: dict[str, tuple[Any, ...]] = {"executor": EXECUTORS, "use_sim_time": 
 _S, _P = "/**", "sim_plant"
 
 #: Every parameter the model reads, by (section, dotted key) (rlg_sim.params.param_table.MODEL).
-SPECS: dict[tuple[str, str], ParamDef] = MODEL
+SPECS: dict[tuple[str, str], ParamDef] = {**MODEL, **NODE_MODEL}
 
 
 def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

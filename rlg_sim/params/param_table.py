@@ -281,14 +281,6 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
             "departure, N m", 100.0, dynamic=True, readers=_TDF),
     _nonneg(_S, "touchdown.debounce_s", 0.005, "time above (below) the level before contact "
             "(release) is declared, s", 1.0, dynamic=True, readers=_TDF),
-    # Keys of a node's own section that the closed loop reads as well (rlg sim, the studies
-    # and the node run the same detector and law): declared here, once, for both.
-    ParamDef(_TDS, "watch_knees", True, "also watch the knee efforts (the paper watches the "
-             "hips)", dynamic=True),
-    ParamDef(_TDS, "baseline_tau_s", 0.2, "time constant of the in-flight effort baseline, s",
-             1e-3, 60.0, dynamic=True),
-    ParamDef(_LCS, "reach_margin_m", 0.005, "foot targets stay this far inside the reach, m",
-             0.0, 0.05, dynamic=True),
     _pos(_P, "ground.stiffness_n_m", 1500.0, "ground spring k, N/m", 1e7),
     _nonneg(_P, "ground.damping_n_s_m", 30.0, "ground damper b, N s/m", 1e5),
     _nonneg(_P, "ground.mu_static", 0.6, "static friction coefficient", 10.0),
@@ -344,6 +336,20 @@ MODEL: dict[tuple[str, str], ParamDef] = table([
     ParamDef(_P, "scenario.tip_over_roll_rad", 0.7853982, "|roll| above this counts as "
              "tipped over, rad", 0.0, _HALF_PI, lo_open=True),
     ParamDef(_P, "physics_substeps", 2, "physics steps per control period", 1, 1000),
+])
+
+#: Keys of a node's own section that the closed loop reads as well: rlg sim, the studies and
+#: the node run the same detector and law, so the file's value reaches both. The node declares
+#: them under these names (rlg_nodes.ros.node_params); load_params reads them from the node's
+#: section into the typed parameters (TouchdownParams, LevelParams), the table's default where
+#: the file has no such section.
+NODE_MODEL: dict[tuple[str, str], ParamDef] = table([
+    ParamDef(_TDS, "watch_knees", True, "also watch the knee efforts (the paper watches the "
+             "hips)", dynamic=True),
+    ParamDef(_TDS, "baseline_tau_s", 0.2, "time constant of the in-flight effort baseline, s",
+             1e-3, 60.0, dynamic=True),
+    ParamDef(_LCS, "reach_margin_m", 0.005, "foot targets stay this far inside the reach, m",
+             0.0, 0.05, dynamic=True),
 ])
 
 #: sim_plant's own keys (its section of the file, beside the model's): how the simulated
