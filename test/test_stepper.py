@@ -186,3 +186,36 @@ def test_with_the_imu_in_the_loop_only_the_samples_run_in_python():
     assert len(changed) > 50, len(changed)  # (the law acted)
     period = round(sensor.period_s / PARAMS.control_dt)
     assert np.all(changed % period == 0), changed[changed % period != 0][:5]
+
+
+@pytest.mark.parametrize("servo", ["pid", "ax18a"])
+def test_the_loop_state_follows_what_python_periods_change(servo):
+    """run() keeps its compiled LoopState between calls; Python periods in between (which
+    rebind the references: advance() handed a q_ref of the caller's) and a re-armed detector
+    (new arrays) must reach it. Alternating chunks give the very landing of Python periods
+    alone, to the last bit; a stale state would run on the old arrays and differ."""
+    params = PARAMS.with_overrides({"servo.model": servo})
+    n = int(round(2.5 / params.control_dt))
+    python = LandingStepper(params)
+    for _ in range(n):
+        python.advance(python.control())
+    mixed = LandingStepper(params)
+    mixed.run(300)
+    for _ in range(50):  # the caller's own references: a new array each period
+        mixed.advance(np.array(mixed.control(), copy=True))
+    det = mixed.detector
+    assert not det.touchdown.any()  # (re-arming before touchdown keeps the landing)
+    baseline = det.baseline.copy()
+    det.rearm()  # new arrays for every detector state ...
+    det.baseline = baseline  # ... and the baseline it had: the same landing
+    mixed.run(n - mixed.k)
+    _same(mixed.finish(), python.finish())
+    np.testing.assert_array_equal(mixed.plant.state.q, python.plant.state.q)
+    # what the Python objects hold is what the compiled loop wrote: the references, the
+    # detector's latch (touchdown happens in the last run), the law's state
+    assert python.detector.touchdown.all()
+    for name in ("touchdown", "first_leg", "contact", "baseline"):
+        np.testing.assert_array_equal(getattr(mixed.detector, name),
+                                      getattr(python.detector, name), err_msg=name)
+    np.testing.assert_array_equal(mixed.q_ref, python.q_ref)
+    np.testing.assert_array_equal(mixed.level.integral, python.level.integral)

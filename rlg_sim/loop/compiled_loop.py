@@ -12,7 +12,8 @@ arrays are the Python object's, updated in place.
 
 from __future__ import annotations
 
-from numba import njit
+from numba import njit, types
+from numba.experimental import structref
 
 from rlg_sim.loop.control import control_period
 from rlg_sim.loop.metrics import estimate_error, track_period
@@ -76,3 +77,55 @@ def run_periods(k0, n, dt, h, n_sub, t_plant, state, model, ground, terrain, win
             track_period(t + dt, dt, s, m, model.L1, model.L2, s.tau, servo.tmax,
                          lv.clamped, lv.reach_clamped, lv.active)
     return t_plant
+
+
+# -- the loop's state as one object: entering the compiled loop without unboxing it ---------
+#: The fields of LoopState, in run_periods' order: the plant's state and structures, the
+#: parts' loop structures, and the periods' fixed numbers.
+LOOP_FIELDS = ("dt", "h", "n_sub", "state", "model", "ground", "terrain", "wind", "servo",
+               "det", "level", "thrust", "metrics", "est", "ax")
+
+
+@structref.register
+class LoopStateType(types.StructRef):
+    """numba's type of LoopState (its fields' types, literal values taken as their type)."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class LoopState(structref.StructRefProxy):
+    """Everything run_periods works on, held by one object that numba passes by reference.
+
+    Handed to the compiled loop as some fifteen named structures (about a hundred arrays),
+    each call cost numba its type checks and unboxing, 60-120 us, against 3 us per control
+    period of work: a landing on an IMU enters once per sample. Built once (LOOP_FIELDS, the
+    same structures, whose arrays stay the Python objects' own), it is entered by `enter`
+    at the cost of one reference. Build a new one when a part's structure changes (its
+    arrays rebound, its constants set anew): LandingStepper.run keeps it keyed on them.
+    """
+
+    def __new__(cls, *fields):
+        return structref.StructRefProxy.__new__(cls, *fields)
+
+
+structref.define_proxy(LoopState, LoopStateType, list(LOOP_FIELDS))
+
+
+@njit(cache=True)
+def new_loop_state(dt, h, n_sub, state, model, ground, terrain, wind, servo, det, level,
+                   thrust, metrics, est, ax):  # pragma: no cover - compiled
+    """A LoopState of these structures (LOOP_FIELDS' order). Compiled and cached: calling
+    LoopState(...) from Python compiles its constructor anew in every process (seconds)."""
+    return LoopState(dt, h, n_sub, state, model, ground, terrain, wind, servo, det, level,
+                     thrust, metrics, est, ax)
+
+
+@njit(cache=True)
+def enter(loop, k0, n, t_plant, law_dt):  # pragma: no cover - compiled
+    """run_periods(k0, n, ..., law_dt) on a LoopState's structures; returns the plant's
+    time [s]. (run_periods takes `ax` as an argument: its `ax is None` branches are still
+    pruned when numba compiles it for the PID.)"""
+    return run_periods(k0, n, loop.dt, loop.h, loop.n_sub, t_plant, loop.state, loop.model,
+                       loop.ground, loop.terrain, loop.wind, loop.servo, loop.det,
+                       loop.level, loop.thrust, loop.metrics, loop.est, loop.ax, law_dt)

@@ -17,6 +17,8 @@ law run in their own nodes. `finish()` gives the metrics. Arrays have a leading 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -104,6 +106,8 @@ class LandingStepper:
         if self.servos.on:
             s.tau[...] = 0.0  # the AX law starts from its dead band, the goal where it is
             self.servos.goal[...] = s.q
+        #: the compiled loop's LoopState and what it was built on (_loop_state)
+        self._loop: tuple[tuple, Any] | None = None
         self._series = {name: np.empty((record, batch, *shape), dtype=dtype)
                         for name, (shape, dtype) in SERIES.items()} if record else None
 
@@ -207,25 +211,54 @@ class LandingStepper:
         if self._series is not None:
             raise ValueError("run() keeps no series: record=0, or call control() and "
                              "advance() per period")
-        from rlg_sim.loop.compiled_loop import run_periods
+        from rlg_sim.loop.compiled_loop import enter
 
-        p, plant, s = self.params, self.plant, self.plant.state
         self._own_outputs()
-        thrust = self.thrust_ctl.loop_state()
-        plant.time = run_periods(
-            self.k, n, self.dt, p.physics_dt, p.physics_substeps, plant.time, s,
-            *plant.structures(), self.pid.loop_state(self.q_ref),
-            self.detector.loop_state(self.effort, self.dt),
-            self.level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref, self.reach_clamped),
-            thrust, self.metrics.loop_state(),
-            self.metrics.estimate_loop(roll, roll_rate), self.servos.loop_state(),
-            -1.0 if law_dt is None else float(law_dt))
-        self.thrust = thrust.thrust.copy()
+        loop = self._loop_state(roll is not None, roll_rate is not None)
+        if roll is not None:
+            self._held_roll[...] = roll
+        if roll_rate is not None:
+            self._held_rate[...] = roll_rate
+        plant, s = self.plant, self.plant.state
+        plant.time = enter(loop, self.k, n, plant.time, -1.0 if law_dt is None else float(law_dt))
+        self.thrust = self._thrust_loop.thrust.copy()
         self.k += n
         if roll is not None:
             self.metrics.estimates += n
         self.roll_measured = s.roll if roll is None else roll
         self.y_inc = self.level.y_inc
+
+    def _loop_state(self, measured: bool, has_rate: bool) -> Any:
+        """The compiled loop's LoopState (rlg_sim.loop.compiled_loop), built anew only when
+        one of the parts' structures may have changed: an array rebound (the references, the
+        detector's state on its first update or a re-arm), constants set anew (gains,
+        parameters), or the controller's input switched between measured and true."""
+        det, level, pid, plant, servos = (self.detector, self.level, self.pid, self.plant,
+                                          self.servos)
+        key = (measured, has_rate, id(self.q_ref), id(self.reach_clamped), id(det.baseline),
+               id(det.touchdown), id(det.params), det.baseline_tau_s, id(level.gains),
+               id(level._kp), id(pid.gains), id(pid.tau_i), id(plant.state), id(plant.model),
+               id(plant._ground), id(plant._terrain), id(plant._wind), servos.on,
+               id(servos.goal), id(servos.settings), id(servos.slope))
+        if self._loop is not None and self._loop[0] == key:
+            return self._loop[1]
+        from rlg_sim.loop.compiled_loop import new_loop_state
+
+        p, b = self.params, self.batch
+        if not hasattr(self, "_held_roll"):
+            self._held_roll, self._held_rate = np.zeros(b), np.zeros(b)
+        self._thrust_loop = self.thrust_ctl.loop_state()
+        est = self.metrics.estimate_loop(self._held_roll if measured else None,
+                                         self._held_rate if has_rate else None)
+        loop = new_loop_state(
+            self.dt, p.physics_dt, p.physics_substeps, plant.state, *plant.structures(),
+            pid.loop_state(self.q_ref), det.loop_state(self.effort, self.dt),
+            level.loop_state(p.foot_x, p.foot_y, p.leg, self.q_ref, self.reach_clamped),
+            self._thrust_loop, self.metrics.loop_state(), est, servos.loop_state())
+        # (detector.loop_state starts the baseline on the first call: key on it after)
+        key = key[:4] + (id(det.baseline),) + key[5:]
+        self._loop = (key, loop)
+        return loop
 
     def _record(self, k: int) -> None:
         ser, s, b = self._series, self.plant.state, self.batch
