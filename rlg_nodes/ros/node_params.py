@@ -21,7 +21,7 @@ from rlg_sim.model.tilt_filter import (
     LANDING_Q_BIAS_RAD2_PER_S3,
     LANDING_R_MEASURE_RAD2,
 )
-from rlg_sim.params.config import default_config_path, read_sections
+from rlg_sim.params.config import KNOWN_SECTIONS, default_config_path, read_sections
 from rlg_sim.params.param_table import (
     EXECUTORS,
     MODEL,
@@ -271,7 +271,7 @@ NODES: dict[tuple[str, str], ParamDef] = table([
 ])
 
 #: Node names with a section of their own in the parameter file.
-NODE_NAMES = ("sim_plant", _I, _B, _T, _L, _R, _V)
+NODE_NAMES = tuple(s for s in KNOWN_SECTIONS if s != "/**")
 
 
 def node_params(node: str) -> tuple[ParamDef, ...]:

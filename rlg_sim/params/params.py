@@ -61,8 +61,8 @@ class JointPidParams:
     ki: float  # N m/(rad s)
     kd: float  # N m s/rad
     max_torque: float  # N m, saturation
-    derivative_on: str = "error"  # "error": Kd (qd_ref - qd); "measurement": -Kd qd
-    reference_rate_filter_s: float = 0.0  # low-pass time constant of qd_ref
+    derivative_on: str  # "error": Kd (qd_ref - qd); "measurement": -Kd qd
+    reference_rate_filter_s: float  # low-pass time constant of qd_ref
 
 
 @dataclass(frozen=True)
@@ -76,20 +76,20 @@ class ServoParams:
     [N m s/rad]; overload_s [s]; alarm_shutdown the register's bits.
     """
 
-    model: str = "pid"
-    cw_compliance_margin: int = 1
-    ccw_compliance_margin: int = 1
-    cw_compliance_slope: int = 32
-    ccw_compliance_slope: int = 32
-    punch: int = 32
-    max_torque: int = 983
-    alarm_shutdown: int = 36
-    supply_v: float = 12.0
-    stall_torque_nm: float = 1.76
-    no_load_speed_rad_s: float = 10.16
-    friction_nm: float = 0.03
-    viscous_nm_s: float = 0.0
-    overload_s: float = 1.0
+    model: str
+    cw_compliance_margin: int
+    ccw_compliance_margin: int
+    cw_compliance_slope: int
+    ccw_compliance_slope: int
+    punch: int
+    max_torque: int
+    alarm_shutdown: int
+    supply_v: float
+    stall_torque_nm: float
+    no_load_speed_rad_s: float
+    friction_nm: float
+    viscous_nm_s: float
+    overload_s: float
 
 
 @dataclass(frozen=True)
@@ -97,11 +97,11 @@ class LevelParams:
     kp: float  # m/rad
     ki: float  # m/(rad s)
     max_height_change: float  # m
-    law: str = "pi"  # "pi" (eq. 25) or "pi_rate_load"
-    rate_gain: float = 0.0  # m/(rad/s), roll-rate feedback (pi_rate_load only)
-    load_gain: float = 0.0  # m/(N m), hip-load balance (pi_rate_load only)
-    load_filter_s: float = 0.0  # s, low-pass time constant of the hip efforts
-    reach_margin_m: float = 0.005  # foot targets stay this far inside the reach
+    law: str  # "pi" (eq. 25) or "pi_rate_load"
+    rate_gain: float  # m/(rad/s), roll-rate feedback (pi_rate_load only)
+    load_gain: float  # m/(N m), hip-load balance (pi_rate_load only)
+    load_filter_s: float  # s, low-pass time constant of the hip efforts
+    reach_margin_m: float  # foot targets stay this far inside the reach
 
     @property
     def effective_rate_gain(self) -> float:
@@ -160,21 +160,21 @@ class WindParams:
     force [N] along world +x, moment [N m] clockwise (right side down) positive.
     """
 
-    force: float = 0.0
-    moment: float = 0.0
-    gust_force: float = 0.0
-    gust_moment: float = 0.0
-    gust_start: float = 0.0  # s
-    gust_duration: float = 1.0  # s
+    force: float
+    moment: float
+    gust_force: float
+    gust_moment: float
+    gust_start: float  # s
+    gust_duration: float  # s
 
 
 @dataclass(frozen=True)
 class EnvelopeParams:
     """Limits that classify a landing's outcome (rlg_sim.loop.landing.classify_outcome)."""
 
-    slide_limit: float = 0.05  # m of total sliding, worst foot
-    torque_saturation_limit: float = 0.2  # s with some joint at the motor limit
-    reach_saturation_limit: float = 0.5  # s with the leg travel or reach exhausted
+    slide_limit: float  # m of total sliding, worst foot
+    torque_saturation_limit: float  # s with some joint at the motor limit
+    reach_saturation_limit: float  # s with the leg travel or reach exhausted
 
 
 @dataclass(frozen=True)
@@ -210,9 +210,9 @@ class Params:
     foot_y: float  # m
     control_rate_hz: float
     physics_substeps: int
-    wind: WindParams = WindParams()
-    envelope: EnvelopeParams = EnvelopeParams()
-    servo: ServoParams = ServoParams()
+    wind: WindParams
+    envelope: EnvelopeParams
+    servo: ServoParams
     flat: Mapping[tuple[str, str], Any] = field(repr=False, compare=False, default_factory=dict)
     servo_calibration: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
