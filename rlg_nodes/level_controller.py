@@ -59,7 +59,13 @@ from rlg_sim.model.controllers import LevelController
 from rlg_sim.model.plant_arrays import JOINT_NAMES
 from rlg_sim.model.touchdown import TouchdownDetector
 from rlg_sim.params.param_table import NODE_MODEL
-from rlg_sim.params.params import LegParams, LevelParams, TouchdownParams
+from rlg_sim.params.params import (
+    LegParams,
+    LevelParams,
+    TouchdownParams,
+    level_params,
+    touchdown_params,
+)
 
 #: The joints whose efforts the pi_rate_load law balances (left, right).
 HIPS = ("left_hip", "right_hip")
@@ -158,23 +164,14 @@ class LevelControllerNode(Node):
 
     @staticmethod
     def _gains(p: dict[str, Any]) -> LevelParams:
-        return LevelParams(p["level_controller.kp_m_per_rad"],
-                           p["level_controller.ki_m_per_rad_s"],
-                           p["level_controller.max_height_change_m"],
-                           law=p["level_controller.law"],
-                           rate_gain=p["level_controller.rate_gain_m_per_rad_s"],
-                           load_gain=p["level_controller.load_gain_m_per_nm"],
-                           load_filter_s=p["level_controller.load_filter_s"],
-                           reach_margin_m=p["reach_margin_m"])
+        return level_params(p.__getitem__)
 
     @staticmethod
     def _touchdown_params(p: dict[str, Any]) -> TouchdownParams:
         # The fallback runs the detector's load rule; the node does not read the detector's
         # own section, so its baseline and joints are the table's defaults for those keys.
-        return TouchdownParams(p["touchdown.effort_threshold_nm"],
-                               p["touchdown.effort_release_nm"], p["touchdown.debounce_s"],
-                               NODE_MODEL[("touchdown_detector", "baseline_tau_s")].default,
-                               NODE_MODEL[("touchdown_detector", "watch_knees")].default)
+        return touchdown_params(lambda key: p[key] if key in p else
+                                NODE_MODEL[("touchdown_detector", key)].default)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -41,7 +41,7 @@ from rlg_nodes.ros.topics import LATCHED_QOS, STATE_QOS
 from rlg_nodes.ros.topics import TOUCHDOWN_STATE_LABELS as STATE_LABELS
 from rlg_sim.model.plant_arrays import JOINT_NAMES
 from rlg_sim.model.touchdown import TouchdownDetector
-from rlg_sim.params.params import TouchdownParams
+from rlg_sim.params.params import touchdown_params
 
 #: The node's name (its logger's too, also for a start-up failure before it exists).
 NODE_NAME = "touchdown_detector"
@@ -95,10 +95,7 @@ class TouchdownDetectorNode(Node):
 
     @staticmethod
     def _make_detector(p: dict[str, Any]) -> TouchdownDetector:
-        return TouchdownDetector(
-            TouchdownParams(p["touchdown.effort_threshold_nm"], p["touchdown.effort_release_nm"],
-                            p["touchdown.debounce_s"], p["baseline_tau_s"], p["watch_knees"]),
-            batch=1)
+        return TouchdownDetector(touchdown_params(p.__getitem__), batch=1)
 
     def _build(self) -> None:
         self.detector = self._make_detector(self.p)

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from rlg_sim.params.config import ConfigError, default_config_path, load_flat, validate_model_values
+from rlg_sim.params.config import (
+    SPECS,
+    ConfigError,
+    default_config_path,
+    load_flat,
+    validate_model_values,
+)
 from rlg_sim.params.posture import leg_angles
 
 
@@ -237,6 +243,44 @@ class Params:
                        servo_calibration=self.servo_calibration)
 
 
+def level_params(value: Callable[[str], Any]) -> LevelParams:
+    """The level law's parameters from the table's keys, value(key) giving each key's value:
+    the file's (from_flat), or a node's declared parameters (level_controller). One reading
+    of the keys for both, so that the node and the loop cannot read them apart."""
+    return LevelParams(
+        value("level_controller.kp_m_per_rad"),
+        value("level_controller.ki_m_per_rad_s"),
+        value("level_controller.max_height_change_m"),
+        value("level_controller.law"),
+        value("level_controller.rate_gain_m_per_rad_s"),
+        value("level_controller.load_gain_m_per_nm"),
+        value("level_controller.load_filter_s"),
+        value("reach_margin_m"),
+    )
+
+
+def touchdown_params(value: Callable[[str], Any]) -> TouchdownParams:
+    """The touchdown detector's parameters from the table's keys (as level_params): the
+    file's, or the touchdown_detector node's declared parameters."""
+    return TouchdownParams(
+        value("touchdown.effort_threshold_nm"),
+        value("touchdown.effort_release_nm"),
+        value("touchdown.debounce_s"),
+        value("baseline_tau_s"),
+        value("watch_knees"),
+    )
+
+
+def _section_of(key: str) -> str:
+    """The file section of a model key (MODEL and NODE_MODEL name each key once)."""
+    return _SECTION_OF[key]
+
+
+_SECTION_OF = {key: section for (section, key) in SPECS}
+if len(_SECTION_OF) != len(SPECS):  # a key named in two sections would be read from one
+    raise RuntimeError("rlg_sim.params.param_table: a model key is named in two sections")
+
+
 def from_flat(v: Mapping[tuple[str, str], Any]) -> Params:
     """Build Params from validated {(section, key): value}."""
 
@@ -265,23 +309,8 @@ def from_flat(v: Mapping[tuple[str, str], Any]) -> Params:
             s("joint_pid.derivative_on"),
             s("joint_pid.reference_rate_filter_s"),
         ),
-        level=LevelParams(
-            s("level_controller.kp_m_per_rad"),
-            s("level_controller.ki_m_per_rad_s"),
-            s("level_controller.max_height_change_m"),
-            s("level_controller.law"),
-            s("level_controller.rate_gain_m_per_rad_s"),
-            s("level_controller.load_gain_m_per_nm"),
-            s("level_controller.load_filter_s"),
-            v[("level_controller", "reach_margin_m")],
-        ),
-        touchdown=TouchdownParams(
-            s("touchdown.effort_threshold_nm"),
-            s("touchdown.effort_release_nm"),
-            s("touchdown.debounce_s"),
-            v[("touchdown_detector", "baseline_tau_s")],
-            v[("touchdown_detector", "watch_knees")],
-        ),
+        level=level_params(lambda key: v[_section_of(key), key]),
+        touchdown=touchdown_params(lambda key: v[_section_of(key), key]),
         ground=GroundParams(
             p("ground.stiffness_n_m"),
             p("ground.damping_n_s_m"),
