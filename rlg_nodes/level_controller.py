@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from typing import Any
 
 import numpy as np
@@ -43,6 +42,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool
 
+from rlg_nodes.ros.detector_watch import DetectorWatch
 from rlg_nodes.ros.imu_msgs import roll_from_quaternion
 from rlg_nodes.ros.input_checks import (
     Refusal,
@@ -57,7 +57,6 @@ from rlg_nodes.ros.topics import LATCHED_QOS, STATE_QOS
 from rlg_nodes.ros.topics import TOUCHDOWN_STATE_LABELS as DETECTOR_LABELS
 from rlg_sim.model.controllers import LevelController
 from rlg_sim.model.plant_arrays import JOINT_NAMES
-from rlg_sim.model.touchdown import TouchdownDetector
 from rlg_sim.params.param_table import NODE_MODEL
 from rlg_sim.params.params import (
     LegParams,
@@ -125,19 +124,9 @@ class LevelControllerNode(Node):
         self.js_refused = 0
         self.clamped_ticks = 0
         self.commands_sent = 0
-        # wait_for_detector: the detector's and joint_states' newest stamps [s], and the IMU
-        # sample waiting for them (since when, wall clock)
-        self.detector_stamp: float | None = None
-        self.js_stamp: float | None = None
-        self._pending_since: float | None = None
-        self.detector_waits = 0
-        self.detector_timeouts = 0
-        # the detector's heartbeat, and the fallback on its load rule while it is lost
-        self._first_js_stamp: float | None = None
-        self._detector_lost = False  # a wait for it timed out (until it answers again)
-        self.fallback = TouchdownDetector(self._touchdown_params(p), batch=1)
-        self.fallback.update(np.zeros((1, 2, 2)), 0.0)  # loads the kernel now
-        self.fallback.rearm()
+        # the detector's heartbeat, the lockstep wait on it, the fallback on its load rule
+        self.watch = DetectorWatch(self._touchdown_params(p), p["detector_silence_s"],
+                                   p["detector_timeout_s"], _DETECTOR_MAX_GAP_S)
         self.fallback_engaged = False
 
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", 10)
@@ -176,23 +165,13 @@ class LevelControllerNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def detector_lag(self) -> float:
-        """How far [s] the detector's newest verdict is behind the newest joint_states (the
-        first joint_states when it has given none); 0 before any joint_states."""
-        if self.js_stamp is None:
-            return 0.0
-        since = self.detector_stamp if self.detector_stamp is not None else self._first_js_stamp
-        return max(self.js_stamp - since, 0.0)
-
-    def detector_alive(self) -> bool:
-        """Whether the detector is answering (see detector_silence_s)."""
-        return not self._detector_lost and self.detector_lag() <= self.p["detector_silence_s"]
-
     def _on_change(self, update: dict[str, Any]) -> str | None:
         self.p = {**self.p, **update}
         self.lc.set_gains(self._gains(self.p))
         self.imu_stamps.max_lead_s = self.other_stamps.max_lead_s = self.p["max_stamp_lead_s"]
-        self.fallback.params = self._touchdown_params(self.p)
+        w = self.watch
+        w.fallback.params = self._touchdown_params(self.p)
+        w.silence_s, w.timeout_s = self.p["detector_silence_s"], self.p["detector_timeout_s"]
         if "rate_hz" in update:
             self.timer.cancel()
             self.destroy_timer(self.timer)
@@ -224,37 +203,25 @@ class LevelControllerNode(Node):
         self.roll_header_stamp = msg.header.stamp
         self.roll_time = self._now()
         if self.p["trigger"] == "imu":
-            if self.p["wait_for_detector"] and not self._caught_up():
-                self._pending_since = time.monotonic()  # answered in _release
-                self.detector_waits += 1
+            if self.p["wait_for_detector"] and not self.watch.caught_up(
+                    self.roll_stamp, self._needs_joint_states()):
+                self.watch.hold()  # answered in _release or _check_wait
                 return
-            self._pending_since = None
+            self.watch.pending_since = None
             self._step(sample=True)
 
-    def _caught_up(self) -> bool:
-        """wait_for_detector: the detector (and, for pi_rate_load, joint_states) have reached
-        the newest IMU sample's time."""
-        t = self.roll_stamp - 1e-9
-        js_done = self.js_stamp is not None and self.js_stamp >= t
-        if not self.detector_alive():  # the fallback's verdict is built on joint_states
-            return js_done
-        done = self.detector_stamp is not None and self.detector_stamp >= t
-        if self.p["level_controller.law"] == "pi_rate_load":
-            done = done and js_done
-        return done
+    def _needs_joint_states(self) -> bool:
+        """pi_rate_load acts on the hip efforts: a sample waits for joint_states too."""
+        return self.p["level_controller.law"] == "pi_rate_load"
 
     def _release(self) -> None:
-        if self._pending_since is not None and self._caught_up():
-            self._pending_since = None
+        if self.roll_stamp is not None and self.watch.release(self.roll_stamp,
+                                                              self._needs_joint_states()):
             self._step(sample=True)
 
     def _check_wait(self) -> None:
         """A sample waiting longer than detector_timeout_s is answered without the detector."""
-        if (self._pending_since is not None
-                and time.monotonic() - self._pending_since > self.p["detector_timeout_s"]):
-            self._pending_since = None
-            self.detector_timeouts += 1
-            self._detector_lost = True  # until it answers again: no more waits on it
+        if self.watch.timed_out():  # the detector is lost until it answers again
             self.warn.warning("detector", "no touchdown/state for the IMU sample within "
                               f"detector_timeout_s = {self.p['detector_timeout_s']:g} s: "
                               "answering without it, on the controller's own load rule")
@@ -270,8 +237,7 @@ class LevelControllerNode(Node):
         ahead = self.other_stamps.check(stamp, self._now())
         if ahead is not None:
             return self._refuse_detector(ahead.message)
-        self.detector_stamp = stamp
-        self._detector_lost = False
+        self.watch.on_verdict(stamp)
         if touchdown > 0.5:
             self._on_touchdown(Bool(data=True))
         self._release()
@@ -295,33 +261,25 @@ class LevelControllerNode(Node):
         if ahead is not None:
             return self._refuse_js(ahead.reason, ahead.message)
         self.hip_effort = np.array([effort])
-        self._fallback_update(msg, stamp)
-        self.js_stamp = max(stamp, self.js_stamp if self.js_stamp is not None else stamp)
-        if self._first_js_stamp is None:
-            self._first_js_stamp = stamp
-        self._release()
-
-    def _fallback_update(self, msg: JointState, stamp: float) -> None:
-        """The detector's load rule on these efforts (all four joints, when all are given);
-        engages the law on its verdict while the detector is lost."""
-        index = joint_index(msg.name, JOINT_NAMES)
-        if isinstance(index, Refusal):
-            return  # a servo that did not answer this cycle: nothing to judge by
-        effort = [msg.effort[index[n]] for n in JOINT_NAMES]
-        if not all(math.isfinite(e) for e in effort):
-            return
-        # the detector node's time step: between stamps, at most its max_sample_gap_s default
-        dt = 0.0 if self.js_stamp is None else min(max(stamp - self.js_stamp, 0.0),
-                                                   _DETECTOR_MAX_GAP_S)
-        self.fallback.update(np.asarray(effort, dtype=float).reshape(1, 2, 2), dt)
-        if (self.fallback.touchdown[0] and not self.lc.active[0]
-                and self.p["engage_on_touchdown"] and not self.detector_alive()):
+        if (self.watch.on_joint_states(stamp, self._all_efforts(msg))
+                and not self.lc.active[0] and self.p["engage_on_touchdown"]):
             self.lc.engage(True)
             self.fallback_engaged = True
             self.get_logger().error(
                 "touchdown by the controller's own load rule: touchdown_detector lost "
-                f"(its touchdown/state {self.detector_lag():.3f} s behind joint_states); "
+                f"(its touchdown/state {self.watch.lag():.3f} s behind joint_states); "
                 "level controller on")
+        self._release()
+
+    @staticmethod
+    def _all_efforts(msg: JointState) -> list[float] | None:
+        """The four joints' efforts [N m] in JOINT_NAMES order, for the fallback's load rule;
+        None when a servo did not answer this cycle or a value is not finite."""
+        index = joint_index(msg.name, JOINT_NAMES)
+        if isinstance(index, Refusal):
+            return None
+        effort = [msg.effort[index[n]] for n in JOINT_NAMES]
+        return effort if all(math.isfinite(e) for e in effort) else None
 
     def _refuse_js(self, reason: str, why: str) -> None:
         """Count and warn (throttled per reason, one of JS_REFUSAL_REASONS)."""
@@ -409,11 +367,11 @@ class LevelControllerNode(Node):
         ok = self.status in ("levelling", "holding the descent posture")
         level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
         message = self.status
-        alive = self.detector_alive()
+        alive = self.watch.alive()
         if not alive:
             level = DiagnosticStatus.ERROR
             message = (f"{self.status}; touchdown_detector lost (touchdown/state "
-                       f"{self.detector_lag():.3f} s behind joint_states): touchdown by the "
+                       f"{self.watch.lag():.3f} s behind joint_states): touchdown by the "
                        "controller's own load rule")
         st = DiagnosticStatus(level=level, name="level_controller", message=message,
                               hardware_id="level_controller")
@@ -422,11 +380,11 @@ class LevelControllerNode(Node):
             ("missed_periods", self.missed_periods),
             ("imu_refused", self.refused), ("joint_states_refused", self.js_refused),
             ("clamped_ticks", self.clamped_ticks),
-            ("detector_waits", self.detector_waits),
-            ("detector_timeouts", self.detector_timeouts),
+            ("detector_waits", self.watch.waits),
+            ("detector_timeouts", self.watch.timeouts),
             ("detector_alive", alive),
-            ("detector_lag_s", f"{self.detector_lag():.4f}"),
-            ("fallback_touchdown", bool(self.fallback.touchdown[0])),
+            ("detector_lag_s", f"{self.watch.lag():.4f}"),
+            ("fallback_touchdown", bool(self.watch.fallback.touchdown[0])),
             ("fallback_engaged", self.fallback_engaged),
             ("height_change_m", f"{float(self.lc.y_inc[0]):.5f}"))]
         msg = DiagnosticArray(status=[st])
