@@ -16,7 +16,6 @@ from pathlib import Path
 from rlg_sim import load_params
 from rlg_sim.loop.landing import run_landing
 from rlg_sim.views.animation import (
-    DEFAULT_SIZE,
     Renderer,
     build_scene,
     frame_geometry,
@@ -26,6 +25,7 @@ from rlg_sim.views.animation import (
     write_animation,
 )
 from rlg_sim.views.figures import trace_from_series
+from rlg_sim.views.playback import DEFAULT_SIZE
 
 
 def main() -> None:

@@ -7,6 +7,8 @@ import re
 import sys
 from pathlib import Path
 
+from rlg_sim.views.playback import DEFAULT_FPS, DEFAULT_SIZE
+
 from .plot import INPUT_HELP, add_landing_options
 
 
@@ -19,8 +21,6 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    # --fps and --size default to the animation's own (run() fills them in): importing it
-    # here, for `rlg --help`'s listing, would load numpy
     p = sub.add_parser(
         "animate", help="animate landings (stick figure, contact forces, roll) as GIF or MP4",
         description="Draw one or more landings as an animation: the gear as a stick figure on "
@@ -41,12 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="playback speed: landing seconds per second (default 1, real time; "
                    "2 = twice as fast)")
-    p.add_argument("--fps", type=float, default=None, metavar="N",
-                   help="frames per second of playback (default: the animation's, DEFAULT_FPS "
-                   "in rlg_sim.views.animation)")
-    p.add_argument("--size", type=_size, default=None, metavar="WxH",
-                   help="frame size in pixels (default: the animation's, DEFAULT_SIZE in "
-                   "rlg_sim.views.animation)")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS, metavar="N",
+                   help=f"frames per second of playback (default {DEFAULT_FPS:g})")
+    p.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
+                   help=f"frame size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
     add_landing_options(p, "play")
     p.add_argument("--config", type=Path, default=None,
                    help="parameter file with the geometry and terrain for inputs that have "
@@ -77,8 +75,6 @@ def run(args: argparse.Namespace) -> int:
     from rlg_nodes.bags import BagError, given_labels, load_landings
     from rlg_sim.params.config import ConfigError
     from rlg_sim.views.animation import (
-        DEFAULT_FPS,
-        DEFAULT_SIZE,
         AnimationError,
         animate,
         check_playback,
@@ -86,8 +82,7 @@ def run(args: argparse.Namespace) -> int:
         output_format,
     )
 
-    fps = DEFAULT_FPS if args.fps is None else args.fps
-    size = DEFAULT_SIZE if args.size is None else args.size
+    fps, size = args.fps, args.size
     try:
         # The cheap checks first: a bad name or speed is refused before any input is read.
         still = output_format(args.out) == ".png"

@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from rlg_sim.views.playback import DEFAULT_FPS, DEFAULT_SIZE
+
 # The model's modules load numba; they are imported where used, so that `rlg --help` (which
 # reads this module's defaults) stays as quick as the other commands keep it.
 if TYPE_CHECKING:
@@ -40,9 +42,6 @@ if TYPE_CHECKING:
 
 #: Output formats by file extension: animations, and ".png" for one still frame.
 FORMATS = (".gif", ".mp4", ".png")
-#: Default frame rate [1/s] and frame size [px] (multiples of 16: H.264's macroblocks).
-DEFAULT_FPS = 30.0
-DEFAULT_SIZE = (720, 640)
 #: Longest force arrow drawn [m] (the largest force of all landings), and the view's margin
 #: around everything the gear reaches [m].
 ARROW_MAX_M = 0.12
