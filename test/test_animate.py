@@ -23,7 +23,7 @@ from rlg_nodes.bags import BagWriter, load_landings, read_landing
 from rlg_nodes.bags.format import typestore
 from rlg_sim import load_params
 from rlg_sim.loop.landing import run_landing
-from rlg_sim.model.plant import foot_point
+from rlg_sim.model.leg import foot_point
 from rlg_sim.model.plant_arrays import JOINT_NAMES, MIRROR
 from rlg_sim.model.terrain import terrain_from_params
 from rlg_sim.views.animation import (
@@ -136,7 +136,7 @@ def write_landing_bag(path: Path, series: dict, touchdown_s: float, *, truth: bo
 
 
 def _fk(params, base_xy, roll, q) -> np.ndarray:
-    """Hips, knees and feet (3, 2, 2) by rlg_sim.model.plant.foot_point, the plant's own FK."""
+    """Hips, knees and feet (3, 2, 2) by rlg_sim.model.leg.foot_point, the plant's own FK."""
     hips = (-params.base.length / 2, params.base.length / 2)
     rot = complex(math.cos(roll), -math.sin(roll))
     pos = complex(*base_xy)

@@ -12,7 +12,7 @@ import yourdfpy
 
 from rlg_sim import load_params
 from rlg_sim.model.gear_geometry import LINK_FRAMES, link_poses, quaternion_about_x, stick_figure
-from rlg_sim.model.plant import foot_point
+from rlg_sim.model.leg import foot_point
 from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS, MIRROR
 from rlg_sim.views.urdf import gear_urdf
 
@@ -35,7 +35,7 @@ def params():
 
 def test_feet_and_knees_are_the_plants(params):
     """At seeded random base poses and joint angles (a batch of 40), each foot and knee of
-    the stick figure is rlg_sim.model.plant.foot_point's."""
+    the stick figure is rlg_sim.model.leg.foot_point's."""
     rng = np.random.default_rng(21)
     n = 40
     base = rng.uniform(-1, 1, size=(n, 2))

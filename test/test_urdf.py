@@ -15,7 +15,7 @@ import yourdfpy
 from conftest import REPO
 
 from rlg_sim import load_params
-from rlg_sim.model.plant import foot_point
+from rlg_sim.model.leg import foot_point
 from rlg_sim.model.plant_arrays import JOINT_NAMES, LEGS, MIRROR
 from rlg_sim.params.config import default_config_path
 from rlg_sim.views.urdf import gear_urdf
@@ -38,7 +38,7 @@ def _load(text: str) -> yourdfpy.URDF:
 
 
 def _model_points(q: np.ndarray, params) -> dict[str, np.ndarray]:
-    """Knee and foot of each leg by rlg_sim.model.plant.foot_point (base level at the origin),
+    """Knee and foot of each leg by rlg_sim.model.leg.foot_point (base level at the origin),
     mapped into base_link: planar (x right, y up) -> (0, -x, y)."""
     leg, hips = params.leg, (-params.base.length / 2, params.base.length / 2)
     out = {}

@@ -2,7 +2,7 @@
 geometry that the visualizer's markers and transforms, the bags' /tf and the animations draw.
 No ROS.
 
-Two views of the same forward kinematics (eq. 7-8, as rlg_sim.model.plant.foot_point computes it):
+Two views of the same forward kinematics (eq. 7-8, as rlg_sim.model.leg.foot_point computes it):
 - ``stick_figure``: the planar model's world (x right, y up, roll clockwise seen from behind),
   for drawings: the hips, knees and feet of both legs.
 - ``link_poses``: REP 103's ``world`` (x forward, y left, z up; the planar x is -y, its y is
