@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rlg_sim.loop.compiled_loop import enter, new_loop_state
 from rlg_sim.loop.control import control_period
 from rlg_sim.loop.metrics import LandingMetrics, leg_vertical_length
 from rlg_sim.model.conditions import Conditions
@@ -108,6 +109,8 @@ class LandingStepper:
             self.servos.goal[...] = s.q
         #: the compiled loop's LoopState and what it was built on (_loop_state)
         self._loop: tuple[tuple, Any] | None = None
+        #: the measured roll [rad] and rate [rad/s] (B,) the LoopState holds over a run()
+        self._held_roll, self._held_rate = np.zeros(batch), np.zeros(batch)
         self._series = {name: np.empty((record, batch, *shape), dtype=dtype)
                         for name, (shape, dtype) in SERIES.items()} if record else None
 
@@ -211,8 +214,6 @@ class LandingStepper:
         if self._series is not None:
             raise ValueError("run() keeps no series: record=0, or call control() and "
                              "advance() per period")
-        from rlg_sim.loop.compiled_loop import enter
-
         self._own_outputs()
         loop = self._loop_state(roll is not None, roll_rate is not None)
         if roll is not None:
@@ -242,11 +243,7 @@ class LandingStepper:
                id(servos.goal), id(servos.settings), id(servos.slope))
         if self._loop is not None and self._loop[0] == key:
             return self._loop[1]
-        from rlg_sim.loop.compiled_loop import new_loop_state
-
-        p, b = self.params, self.batch
-        if not hasattr(self, "_held_roll"):
-            self._held_roll, self._held_rate = np.zeros(b), np.zeros(b)
+        p = self.params
         self._thrust_loop = self.thrust_ctl.loop_state()
         est = self.metrics.estimate_loop(self._held_roll if measured else None,
                                          self._held_rate if has_rate else None)
